@@ -1,0 +1,1 @@
+"""Controllers: each maps an Observation and its target to joint torques (Nm)."""

@@ -1,0 +1,120 @@
+"""Tools on the flange. Tool frame = flange frame (``panda_link8``): z points out of the flange.
+
+Each tool is a welded child body ``tool`` of the flange, so MuJoCo's force/torque sensors on
+``ft_site`` (at the flange) measure the wrench the tool transmits, as a wrist F/T sensor would.
+``tcp_offset`` is the tool centre point in the flange frame, m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from models.contact import TIGHT_FIT, TOOL_FRICTION
+from models.parts import OBJECTS
+
+ADAPTER_LENGTH = 0.012  # m, the plate between flange and tool
+ADAPTER_RADIUS = 0.035
+GROUP_TOOL = 2  # geom group of tool geoms (the camera ignores groups 1-2: robot and tool)
+
+
+@dataclass(frozen=True)
+class Tool:
+    name: str
+    description: str
+    tcp_offset: tuple[float, float, float]
+    build_geoms: Callable[[mujoco.MjsBody], None] = field(repr=False)
+
+
+def _geom(body, name, gtype, size, pos, mass, rgba, tight=False, quat=(1, 0, 0, 0)):
+    g = body.add_geom(name=name, type=gtype, size=list(size) + [0] * (3 - len(size)),
+                      pos=list(pos), quat=list(quat), mass=mass, rgba=list(rgba), group=GROUP_TOOL)
+    g.friction = [TOOL_FRICTION, 0.005, 0.0001]
+    if tight:
+        g.solref = list(TIGHT_FIT.solref)
+        g.solimp = list(TIGHT_FIT.solimp)
+    return g
+
+
+def _adapter(body):
+    _geom(body, "tool_adapter", mujoco.mjtGeom.mjGEOM_CYLINDER, (ADAPTER_RADIUS, ADAPTER_LENGTH / 2),
+          (0, 0, ADAPTER_LENGTH / 2), 0.15, (0.3, 0.3, 0.32, 1))
+
+
+def _peg(obj_name: str):
+    obj = OBJECTS[obj_name]
+    z0 = ADAPTER_LENGTH
+
+    def build(body):
+        _adapter(body)
+        rgba = (0.85, 0.55, 0.15, 1)
+        half = obj.length / 2
+        if obj.shape == "box":
+            _geom(body, "peg", mujoco.mjtGeom.mjGEOM_BOX, (obj.section[0] / 2, obj.section[1] / 2, half),
+                  (0, 0, z0 + half), 0.12, rgba, tight=True)
+        elif obj.shape == "cylinder":
+            _geom(body, "peg", mujoco.mjtGeom.mjGEOM_CYLINDER, (obj.section[0] / 2, half),
+                  (0, 0, z0 + half), 0.15, rgba, tight=True)
+        else:  # key: a blade with a ridge along one face, so it fits its slot one way only
+            w, t = obj.section
+            _geom(body, "peg", mujoco.mjtGeom.mjGEOM_BOX, (w / 2, t / 2, half), (0, 0, z0 + half), 0.02,
+                  rgba, tight=True)
+            _geom(body, "peg_ridge", mujoco.mjtGeom.mjGEOM_BOX, (0.001, 0.001, half),
+                  (w / 4, t / 2 + 0.001, z0 + half), 0.005, rgba, tight=True)
+            _geom(body, "key_bow", mujoco.mjtGeom.mjGEOM_BOX, (0.012, 0.002, 0.008),
+                  (0, 0, z0 - 0.004 + 0.008), 0.01, (0.7, 0.7, 0.2, 1))
+
+    return build
+
+
+def _lever(body):
+    # 3 mm x 20 mm blade (A.3 §III-A), 80 mm long
+    _adapter(body)
+    _geom(body, "lever_blade", mujoco.mjtGeom.mjGEOM_BOX, (0.0015, 0.010, 0.040),
+          (0, 0, ADAPTER_LENGTH + 0.040), 0.05, (0.6, 0.6, 0.65, 1))
+
+
+def _screwdriver(body):
+    _adapter(body)
+    _geom(body, "driver_body", mujoco.mjtGeom.mjGEOM_CYLINDER, (0.02, 0.05),
+          (0, 0, ADAPTER_LENGTH + 0.05), 0.45, (0.15, 0.35, 0.7, 1))
+    _geom(body, "driver_bit", mujoco.mjtGeom.mjGEOM_CYLINDER, (0.0025, 0.01),
+          (0, 0, ADAPTER_LENGTH + 0.11), 0.01, (0.7, 0.7, 0.7, 1))
+
+
+def _wiper(body):
+    _adapter(body)
+    _geom(body, "wiper_shaft", mujoco.mjtGeom.mjGEOM_CYLINDER, (0.01, 0.04),
+          (0, 0, ADAPTER_LENGTH + 0.04), 0.08, (0.5, 0.5, 0.5, 1))
+    _geom(body, "wiper_tip", mujoco.mjtGeom.mjGEOM_SPHERE, (0.015,),
+          (0, 0, ADAPTER_LENGTH + 0.08), 0.03, (0.2, 0.7, 0.3, 1))
+
+
+def _none(body):
+    _adapter(body)
+
+
+def _peg_tcp(name):
+    return (0.0, 0.0, ADAPTER_LENGTH + OBJECTS[name].length)
+
+
+TOOLS: dict[str, Tool] = {
+    **{f"peg_{n}": Tool(f"peg_{n}", f"insertion object {n}", _peg_tcp(n), _peg(n)) for n in OBJECTS},
+    "lever": Tool("lever", "3 mm x 20 mm lever peg", (0.0, 0.0, ADAPTER_LENGTH + 0.080), _lever),
+    "screwdriver": Tool("screwdriver", "push-to-start screwdriver", (0.0, 0.0, ADAPTER_LENGTH + 0.12),
+                        _screwdriver),
+    "wiper": Tool("wiper", "wiping tool with a 15 mm spherical tip",
+                  (0.0, 0.0, ADAPTER_LENGTH + 0.08 + 0.015), _wiper),
+    "none": Tool("none", "bare flange adapter", (0.0, 0.0, ADAPTER_LENGTH), _none),
+}
+
+
+def tool_names() -> list[str]:
+    return sorted(TOOLS)
+
+
+def tcp_offset(tool: str) -> np.ndarray:
+    return np.array(TOOLS[tool].tcp_offset)
