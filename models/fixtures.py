@@ -12,6 +12,17 @@ import numpy as np
 from models import contact
 
 
+class FixtureRuntime:
+    """A fixture bound to a compiled model: ground-truth readouts and per-tick fixture behaviour
+    (e.g. the push-to-start screwdriver turning the screw). The default does nothing."""
+
+    def state(self, d: mujoco.MjData) -> dict[str, float]:
+        return {}
+
+    def pre_step(self, d: mujoco.MjData) -> None:
+        pass
+
+
 @dataclass(frozen=True)
 class Fixture:
     name: str
@@ -19,9 +30,13 @@ class Fixture:
     #: nominal position of the fixture's reference point in the base frame, m
     origin: tuple[float, float, float]
     builder: Callable[[mujoco.MjSpec, np.ndarray], None]
+    binder: Callable[[mujoco.MjModel], FixtureRuntime] = lambda m: FixtureRuntime()
 
     def build(self, spec: mujoco.MjSpec, offset_xy: np.ndarray) -> None:
         self.builder(spec, np.array(self.origin) + np.array([offset_xy[0], offset_xy[1], 0.0]))
+
+    def bind(self, m: mujoco.MjModel) -> FixtureRuntime:
+        return self.binder(m)
 
 
 def _plate(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
