@@ -1,0 +1,131 @@
+"""Real-time contact state estimation for insertion (A.1 §II-C, Alg. 1, eq. 4–9).
+
+Signals, all along the insertion axis of the task frame (the hole's axis, pointing INTO the hole):
+
+- ``depth``  x_z, m — TCP position along the insertion axis (grows as the peg goes in);
+- ``speed``  v, m/s — its rate;
+- ``f_res``  F_res = F_r − F_ext, N (eq. 9) — F_r the force the robot's command exerts on the
+  object along the axis (eq. 8), F_ext the environment's force *against* the insertion
+  direction (positive when the hole resists). F_res is what is left to accelerate the peg, so its
+  local maximum marks the least resistance: the aligned moment.
+
+Every input is filtered by a causal, normalised Blackman window (eq. 4–6, N = 50). The "Unstuck"
+event is a moving z-score (eq. 7) of the filtered depth against the previous 1 s exceeding 3.
+Because a simulated peg can sit perfectly still (σ → 0), σ is floored at ``position_noise``, the
+configured noise level of the depth signal: no depth excursion smaller than
+``z_threshold · position_noise`` is ever an anomaly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from core.estimation.filters import BlackmanFilter, MovingZScore
+
+
+class ContactState(str, Enum):
+    SEARCHING = "Searching"
+    STUCK = "Stuck"
+    UNSTUCK = "Unstuck"
+    ALIGNED = "Aligned"
+
+
+@dataclass(frozen=True)
+class ContactStateConfig:
+    dt: float = 0.001  # s, sample period
+    window_n: int = 50  # Blackman window length (eq. 4)
+    zscore_window: float = 1.0  # s of history for μ, σ (A.1 footnote 1)
+    z_threshold: float = 3.0  # eq. 7 anomaly level
+    search_eps: float = 0.5e-3  # m of depth gained over the start that ends Searching (Alg. 1)
+    position_noise: float = 5e-6  # m, σ floor of the depth signal
+    alpha: float = 0.1  # v_ref = α·v discount (§II-C.3)
+    peak_half_window: int = 15  # samples each side for a local maximum of F_res
+    peak_prominence: float = 0.05  # N above the window's lowest value for a local maximum
+
+
+class PeakDetector:
+    """Local maximum of a stream: the sample m steps back is a maximum of the last 2m+1 samples
+    and stands ``prominence`` above their minimum. Reports it m samples late; O(m) per sample."""
+
+    def __init__(self, half_window: int, prominence: float):
+        self.m = half_window
+        self.prominence = prominence
+        self._buf = np.full(2 * half_window + 1, np.nan)
+        self._i = 0
+
+    def reset(self) -> None:
+        self._buf[:] = np.nan
+        self._i = 0
+
+    def update(self, x: float) -> bool:
+        n = len(self._buf)
+        self._buf[self._i] = x
+        self._i = (self._i + 1) % n
+        if np.isnan(self._buf).any():
+            return False
+        centre = self._buf[(self._i + self.m) % n]  # oldest is at _i; centre is m after it
+        return bool(centre >= self._buf.max() and centre - self._buf.min() >= self.prominence)
+
+
+class ContactStateEstimator:
+    """Alg. 1 of A.1, one ``update`` per control tick.
+
+    The first ``update`` records x_z0. Searching → Stuck when the filtered depth exceeds x_z0 by
+    ``search_eps``; Stuck → Unstuck when its z-score exceeds 3; Unstuck → Aligned at a local maximum
+    of filtered F_res, setting v_ref = α·v; Unstuck/Aligned → Stuck when the filtered speed drops
+    below v_ref (on entering Unstuck v_ref = α·v as well). ``events`` lists (t, state) transitions.
+    """
+
+    def __init__(self, config: ContactStateConfig | None = None):
+        c = config or ContactStateConfig()
+        self.config = c
+        self._f_depth = BlackmanFilter(c.window_n)
+        self._f_speed = BlackmanFilter(c.window_n)
+        self._f_res = BlackmanFilter(c.window_n)
+        self._z = MovingZScore(max(2, int(round(c.zscore_window / c.dt))), c.position_noise)
+        self._peak = PeakDetector(c.peak_half_window, c.peak_prominence)
+        self.state = ContactState.SEARCHING
+        self.zscore = 0.0
+        self.v_ref = 0.0
+        self.depth0: float | None = None
+        self.filtered = (0.0, 0.0, 0.0)  # (depth m, speed m/s, f_res N) after eq. 6
+        self.events: list[tuple[float, ContactState]] = []
+
+    def _set(self, t: float, s: ContactState) -> None:
+        if s != self.state:
+            self.state = s
+            self.events.append((t, s))
+
+    def update(self, t: float, depth: float, speed: float, f_res: float) -> ContactState:
+        c = self.config
+        x = self._f_depth.update(depth)  # eq. 6
+        v = self._f_speed.update(speed)
+        f = self._f_res.update(f_res)
+        self.filtered = (x, v, f)
+        if self.depth0 is None:
+            self.depth0 = depth
+        peak = self._peak.update(f)
+        if self.state == ContactState.SEARCHING:
+            if x - self.depth0 > c.search_eps:
+                self._set(t, ContactState.STUCK)  # searching success
+                self.zscore = self._z.score(x)
+        else:
+            self.zscore = self._z.score(x)  # eq. 7
+            if self.state == ContactState.STUCK and self.zscore > c.z_threshold:
+                self._set(t, ContactState.UNSTUCK)
+                self.v_ref = c.alpha * v
+                self._peak.reset()  # only maxima after the peg came loose count
+            elif self.state == ContactState.UNSTUCK and peak:
+                self._set(t, ContactState.ALIGNED)
+                self.v_ref = c.alpha * v
+            elif self.state != ContactState.STUCK and v < self.v_ref:
+                self._set(t, ContactState.STUCK)  # got stuck
+        self._z.push(x)  # add x_z into the z-score buffer
+        return self.state
+
+    @property
+    def aligned(self) -> bool:
+        return self.state == ContactState.ALIGNED

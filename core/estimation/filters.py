@@ -1,0 +1,106 @@
+"""Incremental filters for 1 kHz signals: a causal Blackman FIR and a moving z-score.
+
+Both keep ring buffers and cost O(N) resp. O(1) per sample; nothing re-filters the history.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def blackman_window(n: int) -> np.ndarray:
+    """Normalised Blackman window of length ``n`` (A.1 eq. 4–5), samples n = 1..N."""
+    k = np.arange(1, n + 1)
+    w = 0.42 - 0.5 * np.cos(2 * np.pi * k / n) + 0.08 * np.cos(4 * np.pi * k / n)  # eq. 4
+    return w / w.sum()  # eq. 5
+
+
+class BlackmanFilter:
+    """Causal convolution X̃ = X * w (A.1 eq. 6) of a scalar stream, O(N) per sample.
+
+    Until N samples have arrived the window is truncated and re-normalised, so a constant input
+    gives that constant from the first sample on. The output lags the input by about N/2 samples.
+    """
+
+    def __init__(self, n: int = 50):
+        if n < 2:
+            raise ValueError(f"Blackman window length must be ≥ 2, got {n}")
+        self.w = blackman_window(n)
+        self._buf = np.zeros(n)
+        self._i = 0  # next write position
+        self._count = 0
+
+    def update(self, x: float) -> float:
+        n = len(self.w)
+        self._buf[self._i] = x
+        self._i = (self._i + 1) % n
+        self._count = min(self._count + 1, n)
+        # newest sample is at _i-1; pair w[0] with the newest, w[k] with k samples back
+        idx = (self._i - 1 - np.arange(self._count)) % n
+        w = self.w[: self._count]
+        return float(self._buf[idx] @ w / w.sum())
+
+
+class MovingZScore:
+    """z = (x − μ)/σ (A.1 eq. 7), μ and σ over the previous ``n`` samples (not including x).
+
+    Running sums of the samples relative to the first one keep it O(1) and well conditioned; the
+    sums are recomputed exactly every ``n`` pushes so that round-off cannot drift. ``sigma_floor``
+    (same unit as x) bounds σ from below, so a perfectly still signal does not turn every
+    micro-motion into an anomaly.
+    """
+
+    def __init__(self, n: int, sigma_floor: float = 0.0):
+        if n < 2:
+            raise ValueError(f"z-score window must hold ≥ 2 samples, got {n}")
+        self.n = n
+        self.sigma_floor = sigma_floor
+        self._buf = np.zeros(n)
+        self._i = 0
+        self._count = 0
+        self._ref: float | None = None
+        self._s1 = 0.0
+        self._s2 = 0.0
+        self._since_exact = 0
+
+    @property
+    def count(self) -> int:
+        return self._count
+
+    def mean_std(self) -> tuple[float, float]:
+        """μ and σ (floored) of the buffered samples; (nan, nan) when fewer than 2."""
+        if self._count < 2:
+            return float("nan"), float("nan")
+        m = self._s1 / self._count
+        var = max(self._s2 / self._count - m * m, 0.0)
+        return m + self._ref, max(np.sqrt(var), self.sigma_floor)
+
+    def score(self, x: float) -> float:
+        """z-score of ``x`` against the buffer (0 while fewer than 2 samples are buffered)."""
+        if self._count < 2:
+            return 0.0
+        mu, sd = self.mean_std()
+        if sd <= 0.0:
+            return 0.0 if x == mu else float(np.sign(x - mu) * np.inf)
+        return (x - mu) / sd
+
+    def push(self, x: float) -> None:
+        if self._ref is None:
+            self._ref = x
+        y = x - self._ref
+        if self._count == self.n:
+            old = self._buf[self._i]
+            self._s1 -= old
+            self._s2 -= old * old
+        else:
+            self._count += 1
+        self._buf[self._i] = y
+        self._s1 += y
+        self._s2 += y * y
+        self._i = (self._i + 1) % self.n
+        self._since_exact += 1
+        if self._since_exact >= self.n:
+            live = self._buf[: self._count] if self._count < self.n else self._buf
+            self._s1 = float(live.sum())
+            self._s2 = float(live @ live)
+            self._since_exact = 0
