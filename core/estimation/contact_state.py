@@ -53,18 +53,20 @@ class PeakDetector:
     def __init__(self, half_window: int, prominence: float):
         self.m = half_window
         self.prominence = prominence
-        self._buf = np.full(2 * half_window + 1, np.nan)
+        self._buf = np.zeros(2 * half_window + 1)
         self._i = 0
+        self._count = 0
 
     def reset(self) -> None:
-        self._buf[:] = np.nan
         self._i = 0
+        self._count = 0
 
     def update(self, x: float) -> bool:
         n = len(self._buf)
         self._buf[self._i] = x
         self._i = (self._i + 1) % n
-        if np.isnan(self._buf).any():
+        if self._count < n:
+            self._count += 1
             return False
         centre = self._buf[(self._i + self.m) % n]  # oldest is at _i; centre is m after it
         return bool(centre >= self._buf.max() and centre - self._buf.min() >= self.prominence)

@@ -26,19 +26,24 @@ class BlackmanFilter:
         if n < 2:
             raise ValueError(f"Blackman window length must be ≥ 2, got {n}")
         self.w = blackman_window(n)
-        self._buf = np.zeros(n)
-        self._i = 0  # next write position
+        self._w_rev = self.w[::-1].copy()  # oldest sample first, newest last
+        self._cum = np.cumsum(self.w)  # Σ of the first k weights, for the truncated start
+        # each sample is written twice, at i and i+n, so the last n are one contiguous slice
+        self._buf = np.zeros(2 * n)
+        self._i = 0  # next write position in [0, n)
         self._count = 0
 
     def update(self, x: float) -> float:
         n = len(self.w)
-        self._buf[self._i] = x
-        self._i = (self._i + 1) % n
-        self._count = min(self._count + 1, n)
-        # newest sample is at _i-1; pair w[0] with the newest, w[k] with k samples back
-        idx = (self._i - 1 - np.arange(self._count)) % n
-        w = self.w[: self._count]
-        return float(self._buf[idx] @ w / w.sum())
+        i = self._i
+        self._buf[i] = x
+        self._buf[i + n] = x
+        self._i = i + 1 if i + 1 < n else 0
+        if self._count < n:
+            self._count += 1
+            k = self._count  # newest k samples end at buf[i+n] inclusive
+            return float(self._buf[i + n + 1 - k:i + n + 1] @ self._w_rev[n - k:] / self._cum[k - 1])
+        return float(self._buf[i + 1:i + n + 1] @ self._w_rev)
 
 
 class MovingZScore:
