@@ -60,14 +60,19 @@ class RobotModel:
         self.data = model.createData()
         self.tool_mass = mass
         self.torque_limits = panda.TORQUE_LIMITS.copy()
+        # Pinocchio fills only M's upper triangle; mirror it by flat index (1 µs, np.triu: 9 µs)
+        lo_r, lo_c = np.tril_indices(7, -1)
+        self._lower = lo_r * 7 + lo_c
+        self._upper = lo_c * 7 + lo_r
 
     def compute(self, q: np.ndarray, dq: np.ndarray) -> Dynamics:
         m, d = self.model, self.data
-        pin.computeAllTerms(m, d, q, dq)  # M (upper triangle), nle, joint Jacobians, FK
-        M = np.triu(d.M) + np.triu(d.M, 1).T
-        g = pin.computeGeneralizedGravity(m, d, q).copy()
+        pin.computeAllTerms(m, d, q, dq)  # M (upper triangle), nle, g, joint Jacobians, FK
+        M = d.M.copy()
+        flat = M.reshape(-1)
+        flat[self._lower] = flat[self._upper]
         pin.updateFramePlacement(m, d, self.tcp_frame)
         J = pin.getFrameJacobian(m, d, self.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
         oMf = d.oMf[self.tcp_frame]
-        return Dynamics(M=M, nle=d.nle.copy(), g=g, J_tcp=J, p_tcp=oMf.translation.copy(),
+        return Dynamics(M=M, nle=d.nle.copy(), g=d.g.copy(), J_tcp=J, p_tcp=oMf.translation.copy(),
                         R_tcp=oMf.rotation.copy(), v_tcp=J @ dq)

@@ -1,0 +1,278 @@
+"""The cell: owns the Simulator and steps it at 1 kHz in a background thread.
+
+Data flows one way: ``submit`` → command queue → loop (program → controller → simulator) →
+snapshots (``snapshot()``), telemetry (``telemetry``) and finished-program events
+(``poll_events()``). Only the loop thread touches the Simulator.
+
+Modes: ``realtime`` paces simulated time to the wall clock (ticks that fall behind are run
+back-to-back to catch up, so the schedule never drifts); ``fast`` runs as fast as it can;
+``paused`` waits; ``step(n)`` advances exactly n ticks while paused (deterministic: the same
+commands give the same trajectory).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from core.cell import commands as C
+from core.cell.programs import OpenLoopTorque
+from core.cell.sim import SimOptions, Simulator
+from core.cell.snapshot import LoopStats, Snapshot, body_poses_of, contacts_of
+from core.cell.telemetry import TelemetryBuffer
+from core.control.joint_hold import JointHold
+from models.workcell import SceneConfig
+
+log = logging.getLogger(__name__)
+Mode = Literal["realtime", "fast", "paused"]
+MODES = ("realtime", "fast", "paused")
+
+#: The busiest Python thread keeps the GIL for the switch interval (5 ms by default); the loop
+#: releases it in every mj_step, so with the default it would wait up to 5 ms per tick beside a
+#: busy thread. 0.2 ms bounds that wait well below a tick (measured: `reconcell bench loop`).
+SWITCH_INTERVAL = 2e-4
+
+
+@dataclass
+class CellConfig:
+    scene: SceneConfig = field(default_factory=lambda: SceneConfig.for_task("free"))
+    mode: Mode = "realtime"
+    options: SimOptions = field(default_factory=SimOptions)
+    snapshot_hz: float = 100.0  # wall-clock rate at which snapshots are published
+
+
+class Cell:
+    def __init__(self, config: CellConfig | None = None):
+        self.config = config or CellConfig()
+        if self.config.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.config.mode!r}")
+        self.telemetry = TelemetryBuffer(self.config.options.telemetry_seconds,
+                                         self.config.scene.timestep)
+        self._sim = Simulator(self.config.scene, self.config.options, self.telemetry)
+        self._queue: collections.deque = collections.deque()
+        self._wake = threading.Event()
+        self._mode: Mode = self.config.mode
+        self._steps_pending = 0
+        self._steps_done = threading.Condition()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._events: collections.deque = collections.deque(maxlen=1000)
+        self._run_id: str | None = None
+        self._late_ticks = 0
+        self._ticks = 0
+        self._snapshot: Snapshot = self._make_snapshot(0.0)
+        self._next_pub = 0.0
+        self._pub_wall = time.perf_counter()
+        self._pub_sim = 0.0
+        self._rtf = 0.0
+        self.error: BaseException | None = None
+
+    # ---- public API (any thread) ----------------------------------------------------------------
+    def start(self) -> None:
+        if self._thread is not None:
+            return
+        sys.setswitchinterval(SWITCH_INTERVAL)
+        self._thread = threading.Thread(target=self._loop, name="reconcell-1kHz", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def set_mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise C.CommandError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self._mode = mode  # read by the loop at its next iteration
+        self._wake.set()
+
+    def step(self, n: int, timeout: float = 60.0) -> Snapshot:
+        """Advance exactly ``n`` ticks (paused mode only) and return the snapshot after them."""
+        if self._mode != "paused":
+            raise C.CommandError(f"step(n) needs paused mode; the cell is {self._mode}")
+        if not isinstance(n, int) or n < 1 or n > 10_000_000:
+            raise C.CommandError(f"n must be an integer within 1..10000000, got {n!r}")
+        if self._thread is None:
+            raise C.CommandError("the cell is not started")
+        with self._steps_done:
+            self._steps_pending += n
+            self._wake.set()
+            if not self._steps_done.wait_for(lambda: self._steps_pending == 0, timeout):
+                raise TimeoutError(f"{n} steps did not finish within {timeout} s")
+        return self._snapshot
+
+    def submit(self, cmd: C.Command) -> None:
+        """Validate and enqueue a command; raises CommandError with the reason if invalid."""
+        if not hasattr(cmd, "validate"):
+            raise C.CommandError(f"not a cell command: {type(cmd).__name__}")
+        cmd.validate()
+        snap = self._snapshot
+        if isinstance(cmd, (C.StartProgram, C.JointTorque)):
+            if snap.fault is not None:
+                raise C.CommandError(f"the robot is stopped ({snap.fault['reason']}); reset the cell first")
+        if isinstance(cmd, C.PerturbFixture):
+            scene = self._sim.scene
+            if cmd.fixture not in scene.fixtures:
+                raise C.CommandError(f"fixture {cmd.fixture!r} is not in the current scene; "
+                                     f"present: {', '.join(scene.fixtures) or 'none'}")
+            cmd = C.Reset(scene=scene.with_offset(cmd.fixture, cmd.dx, cmd.dy))
+        if isinstance(cmd, C.Reset):  # compile here, off the loop thread
+            scene = cmd.scene or self._sim.scene
+            cmd.prepared = Simulator(scene, self.config.options, self.telemetry)
+        self._queue.append(cmd)
+        self._wake.set()
+
+    def snapshot(self) -> Snapshot:
+        return self._snapshot
+
+    @property
+    def scene(self) -> SceneConfig:
+        return self._sim.scene
+
+    def poll_events(self) -> list[dict]:
+        out = []
+        while self._events:
+            out.append(self._events.popleft())
+        return out
+
+    # ---- the loop thread ------------------------------------------------------------------------
+    def _loop(self) -> None:
+        dt = self._sim.dt
+        sched_wall = time.perf_counter()
+        sched_sim = self._sim.t
+        last_mode = None
+        try:
+            while not self._stop.is_set():
+                mode = self._mode
+                if mode != last_mode:  # re-anchor the schedule on every mode change
+                    sched_wall, sched_sim, last_mode = time.perf_counter(), self._sim.t, mode
+                if mode == "paused":
+                    if self._steps_pending == 0:
+                        self._drain()
+                        self._publish(force=True)
+                        self._wake.wait(0.05)
+                        self._wake.clear()
+                        continue
+                    self._tick()
+                    with self._steps_done:
+                        self._steps_pending -= 1
+                        if self._steps_pending == 0:
+                            self._publish(force=True)
+                            self._steps_done.notify_all()
+                    continue
+                if mode == "fast":
+                    self._tick()
+                    continue
+                # realtime: run every tick that is due, then sleep until the next one
+                now = time.perf_counter()
+                due = sched_wall + (self._sim.t - sched_sim) + dt
+                if now < due:
+                    slack = due - now
+                    if slack > 2e-4:
+                        time.sleep(slack - 1e-4)
+                    continue
+                if now - due > 1e-3:
+                    self._late_ticks += 1
+                self._tick()
+        except BaseException as e:  # the loop must never die silently
+            log.exception("cell loop crashed")
+            self.error = e
+            self._publish(force=True)
+
+    def _tick(self) -> None:
+        self._drain()
+        sim = self._sim
+        sim.tick()
+        self._ticks += 1
+        if self._run_id is not None or getattr(sim.program, "name", "") != "hold":
+            status = sim.program.status()
+            if status != "running":
+                self._finish(status, sim.program.result())
+        self._publish()
+
+    def _finish(self, status: str, result: dict) -> None:
+        self._events.append({"run_id": self._run_id, "status": status, "result": result,
+                             "t": self._sim.t, "program": getattr(self._sim.program, "name", "?")})
+        self._run_id = None
+        self._sim.hold()
+
+    def _drain(self) -> None:
+        q = self._queue
+        while q:
+            cmd = q.popleft()
+            sim = self._sim
+            if isinstance(cmd, C.StartProgram):
+                if self._run_id is not None:
+                    self._finish("aborted", {"outcome": "aborted", "reason": "replaced by a new program"})
+                sim.set_program(cmd.program)
+                self._run_id = cmd.run_id
+            elif isinstance(cmd, C.JointTorque):
+                sim.set_program(OpenLoopTorque(cmd.tau, cmd.duration))
+            elif isinstance(cmd, C.AbortProgram):
+                if self._run_id is not None or not isinstance(sim.program, JointHold):
+                    res = {"outcome": "aborted", "reason": cmd.reason}
+                    try:
+                        res["partial"] = sim.program.result()
+                    except Exception:  # a program's partial result must not kill the loop
+                        pass
+                    self._finish("aborted", res)
+            elif isinstance(cmd, C.Reset):
+                if self._run_id is not None:
+                    self._finish("aborted", {"outcome": "aborted", "reason": "cell reset"})
+                self._sim = cmd.prepared
+                self._sim.telemetry.clear()
+            elif isinstance(cmd, C.Push):
+                sim.push(cmd.body, cmd.wrench, cmd.duration)
+            elif isinstance(cmd, C.ProgramInput):
+                sim.program.on_input(cmd.payload)
+
+    def _publish(self, force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now < self._next_pub:
+            return
+        self._next_pub = now + 1.0 / self.config.snapshot_hz
+        wall = now - self._pub_wall
+        if wall > 0.05:
+            self._rtf = (self._sim.t - self._pub_sim) / wall
+            self._pub_wall, self._pub_sim = now, self._sim.t
+        self._snapshot = self._make_snapshot(self._rtf)
+
+    def _make_snapshot(self, rtf: float) -> Snapshot:
+        sim = self._sim
+        m, d = sim.model, sim.data
+        obs = sim.last_obs or sim.observe()
+        R = obs.dyn.R_tcp
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(-1))
+        info = {k: (float(v) if isinstance(v, (int, float, np.floating)) else str(v))
+                for k, v in sim.last_info.items()}
+        f = sim.fault
+        return Snapshot(
+            t=float(d.time), q=tuple(obs.q.tolist()), dq=tuple(obs.dq.tolist()),
+            tau=tuple(sim.tau_cmd.tolist()), tau_measured=tuple(obs.tau_measured.tolist()),
+            p_tcp=tuple(obs.dyn.p_tcp.tolist()), quat_tcp=tuple(quat.tolist()),
+            v_tcp=tuple(obs.dyn.v_tcp.tolist()), wrench_ext=tuple(obs.wrench_ext.tolist()),
+            contacts=contacts_of(m, d), body_poses=body_poses_of(m, d),
+            fixture_state=dict(obs.fixture_state),
+            program={"name": getattr(sim.program, "name", "?"), "run_id": self._run_id,
+                     "status": sim.program.status(), "info": info},
+            fault=None if f is None else {"reason": f.reason, "t": f.t, "frozen": f.frozen},
+            scene={"tool": sim.scene.tool, "fixtures": list(sim.scene.fixtures),
+                   "fixture_offsets": {k: list(v) for k, v in sim.scene.fixture_offsets.items()}},
+            loop=LoopStats(mode=self._mode, ticks=self._ticks, rtf=rtf, late_ticks=self._late_ticks,
+                           tick_us=sim.timing.per_tick_us()),
+        )

@@ -1,0 +1,125 @@
+"""Commands into the cell. Each is validated when submitted (``validate``), never in the loop,
+and anything numeric must be finite: nothing non-finite reaches the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from models.fixtures import FIXTURES
+from models.workcell import SceneConfig
+
+
+class CommandError(ValueError):
+    """An invalid command; the message says what is wrong and what is allowed."""
+
+
+def _finite_vector(name: str, v, n: int, bound: float) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise CommandError(f"{name} must be {n} numbers, got {v!r}") from None
+    if a.shape != (n,):
+        raise CommandError(f"{name} must have {n} elements, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise CommandError(f"{name} must be finite, got {a.tolist()}")
+    if np.abs(a).max(initial=0.0) > bound:
+        raise CommandError(f"{name} elements must be within ±{bound:g}, got {a.tolist()}")
+    return a
+
+
+@dataclass
+class StartProgram:
+    """Run ``program`` (see core.control.base.Program); refused while another runs or a fault is set."""
+
+    program: Any
+    run_id: str | None = None
+
+    def validate(self) -> None:
+        for attr in ("start", "tick", "status", "info", "result", "on_input"):
+            if not callable(getattr(self.program, attr, None)):
+                raise CommandError(f"program lacks {attr}(): it must implement core.control.base.Program")
+
+
+@dataclass
+class AbortProgram:
+    """Stop the running program; the robot holds where it is."""
+
+    reason: str = "aborted by operator"
+
+    def validate(self) -> None:
+        pass
+
+
+@dataclass
+class Reset:
+    """Rebuild the scene (the current one, or ``scene``): clears faults. The model is compiled
+    in the submitting thread; the loop only swaps it in."""
+
+    scene: SceneConfig | None = None
+    prepared: Any = field(default=None, repr=False)
+
+    def validate(self) -> None:
+        if self.scene is not None and not isinstance(self.scene, SceneConfig):
+            raise CommandError("scene must be a models.workcell.SceneConfig")
+
+
+@dataclass
+class PerturbFixture:
+    """Fault injection: move ``fixture`` by (dx, dy), m, within ±0.1 m, relative to nominal."""
+
+    fixture: str
+    dx: float
+    dy: float
+
+    def validate(self) -> None:
+        if self.fixture not in FIXTURES:
+            raise CommandError(f"unknown fixture {self.fixture!r}; known: {', '.join(sorted(FIXTURES))}")
+        _finite_vector("(dx, dy)", [self.dx, self.dy], 2, 0.1)
+
+
+@dataclass
+class JointTorque:
+    """Open-loop joint torque (Nm) on top of gravity compensation for ``duration`` s."""
+
+    tau: Any
+    duration: float = 0.1
+
+    def validate(self) -> None:
+        self.tau = _finite_vector("tau", self.tau, 7, 87.0)
+        if not (np.isfinite(self.duration) and 0.0 < self.duration <= 10.0):
+            raise CommandError(f"duration must be within (0, 10] s, got {self.duration}")
+
+
+@dataclass
+class Push:
+    """Fault injection: an external wrench [f (N); m (Nm)], base axes, on a body for ``duration`` s."""
+
+    body: str
+    wrench: Any
+    duration: float = 0.1
+
+    def validate(self) -> None:
+        self.wrench = _finite_vector("wrench", self.wrench, 6, 1e6)
+        if not (np.isfinite(self.duration) and 0.0 < self.duration <= 10.0):
+            raise CommandError(f"duration must be within (0, 10] s, got {self.duration}")
+
+
+@dataclass
+class ProgramInput:
+    """Operator input for the running program (e.g. a guidance target), handled in the loop."""
+
+    payload: dict
+
+    def validate(self) -> None:
+        if not isinstance(self.payload, dict):
+            raise CommandError("payload must be a dict")
+        for k, v in self.payload.items():
+            arr = np.asarray(v, dtype=float) if isinstance(v, (int, float, list, tuple)) else None
+            if arr is not None and not np.isfinite(arr).all():
+                raise CommandError(f"payload[{k!r}] must be finite, got {v!r}")
+
+
+Command = StartProgram | AbortProgram | Reset | PerturbFixture | JointTorque | Push | ProgramInput

@@ -1,0 +1,49 @@
+"""Instability guard: decides when the loop must stop the robot, and says why."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.panda import TORQUE_LIMITS, VELOCITY_LIMITS
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    velocity_factor: float = 1.5  # stop above this × the Panda's joint velocity limits
+    saturation_time: float = 0.5  # s of continuous torque saturation on any joint
+    max_tcp_speed: float = 2.0  # m/s
+
+
+class InstabilityGuard:
+    def __init__(self, cfg: GuardConfig = GuardConfig()):
+        self.cfg = cfg
+        self._vmax = VELOCITY_LIMITS * cfg.velocity_factor
+        self._sat_ticks = 0
+
+    def reset(self):
+        self._sat_ticks = 0
+
+    def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> str | None:
+        """Reason to stop for a non-finite or exploding state, else None."""
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            return "non-finite simulator state (NaN/inf in qpos or qvel)"
+        over = np.abs(qvel[:7]) > self._vmax
+        if over.any():
+            j = int(np.argmax(over))
+            return (f"joint {j + 1} velocity {qvel[j]:.2f} rad/s exceeds "
+                    f"{self._vmax[j]:.2f} rad/s ({self.cfg.velocity_factor}× the limit)")
+        return None
+
+    def check_command(self, tau: np.ndarray, dt: float, v_tcp: np.ndarray) -> str | None:
+        if (np.abs(tau) >= TORQUE_LIMITS - 1e-9).any():
+            self._sat_ticks += 1
+            if self._sat_ticks * dt >= self.cfg.saturation_time:
+                return f"joint torques saturated for {self.cfg.saturation_time:.2f} s"
+        else:
+            self._sat_ticks = 0
+        speed = float(np.linalg.norm(v_tcp[:3]))
+        if speed > self.cfg.max_tcp_speed:
+            return f"TCP speed {speed:.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
+        return None

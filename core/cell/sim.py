@@ -1,0 +1,259 @@
+"""The simulator: one MjModel/MjData, stepped one 1 ms tick at a time, single-threaded.
+
+A tick is: observe (Pinocchio dynamics, F/T) → program → limits → fixtures → mj_step →
+guard → camera → telemetry. :class:`core.cell.Cell` runs this in its background thread; tests,
+skills and experiments use it directly (that is "step-N"). Nothing outside this class touches
+the MjData it owns, except tests that read it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from core.cell.camera import CameraConfig, RayCamera
+from core.cell.guard import GuardConfig, InstabilityGuard
+from core.cell.telemetry import TelemetryBuffer
+from core.control.base import Program
+from core.control.joint_hold import JointHold
+from core.control.limits import NonFiniteCommand, apply_limits
+from core.observation import Observation
+from core.robot_model import RobotModel
+from models.fixtures import FIXTURES
+from models.workcell import FT_SITE, SceneConfig, build_workcell
+
+_PERF = time.perf_counter
+
+
+@dataclass
+class TickTiming:
+    """Accumulated wall time of each tick phase, s (the loop benchmark's split)."""
+
+    physics: float = 0.0
+    dynamics: float = 0.0
+    control: float = 0.0
+    sensing: float = 0.0
+    bookkeeping: float = 0.0
+    ticks: int = 0
+
+    def per_tick_us(self) -> dict[str, float]:
+        n = max(self.ticks, 1)
+        return {k: getattr(self, k) / n * 1e6 for k in ("physics", "dynamics", "control", "sensing",
+                                                          "bookkeeping")}
+
+
+@dataclass
+class Fault:
+    reason: str
+    t: float
+    frozen: bool  # True when the state is not finite: physics no longer stepped
+
+
+@dataclass
+class _Push:
+    body: int
+    wrench: np.ndarray
+    until: float
+
+
+@dataclass
+class SimOptions:
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+    telemetry_seconds: float = 10.0
+
+
+class Simulator:
+    def __init__(self, scene: SceneConfig, options: SimOptions | None = None,
+                 telemetry: TelemetryBuffer | None = None):
+        self.scene = scene
+        self.options = options or SimOptions()
+        self.model = build_workcell(scene)
+        self.data = mujoco.MjData(self.model)
+        self.robot = RobotModel(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.telemetry = telemetry or TelemetryBuffer(self.options.telemetry_seconds, self.dt)
+        self.timing = TickTiming()
+        m = self.model
+        self._fixtures = [FIXTURES[n].bind(m) for n in scene.fixtures]
+        self._ft_force = m.sensor_adr[m.sensor("ft_force").id]
+        self._ft_torque = m.sensor_adr[m.sensor("ft_torque").id]
+        self._tau_adr = m.sensor_adr[m.sensor("tau_j1").id]
+        self._ft_site = m.site(FT_SITE).id
+        tool = m.body("tool").id
+        self._tool_body = tool
+        self._tool_weight = m.body_mass[tool] * -m.opt.gravity  # N, the weight vector
+        assert self._ft_torque == self._ft_force + 3, "F/T sensors must be adjacent"
+        self._ft_map = self._build_ft_map()
+        self._camera = RayCamera(m, self.options.camera, self.dt)
+        self._guard = InstabilityGuard(self.options.guard)
+        self._pushes: list[_Push] = []
+        mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
+        mujoco.mj_forward(m, self.data)
+        self.fault: Fault | None = None
+        self.program: Program = JointHold()
+        self._started = False
+        self.tau_cmd = self.robot.compute(self.data.qpos[:7].copy(), self.data.qvel[:7].copy()).g.copy()
+        self.last_obs: Observation | None = None
+        self.last_info: dict = {}
+
+    # ---- set-up -------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return float(self.data.time)
+
+    def set_program(self, program: Program) -> None:
+        """Replace the running program; it is started at the next tick."""
+        self.program = program
+        self._started = False
+
+    def hold(self) -> None:
+        self.set_program(JointHold(q_hold=self.data.qpos[:7].copy()))
+
+    def set_qpos(self, q: np.ndarray) -> None:
+        """Teleport the arm to ``q`` (rad) at rest; the hold target follows."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (7,) or not np.isfinite(q).all():
+            raise ValueError(f"q must be 7 finite joint angles in rad, got {q!r}")
+        self.data.qpos[:7] = q
+        self.data.qvel[:7] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.tau_cmd = self.robot.compute(q, np.zeros(7)).g.copy()
+        if isinstance(self.program, JointHold):
+            self.hold()
+
+    def push(self, body: str, wrench: np.ndarray, duration: float) -> None:
+        """Apply an external wrench [f (N); m (Nm)] in base axes to ``body`` for ``duration`` s."""
+        self._pushes.append(_Push(self.model.body(body).id, np.asarray(wrench, float), self.t + duration))
+
+    def stop(self, reason: str, frozen: bool = False) -> None:
+        """Safe stop: the robot holds where it is; programs are refused until reset."""
+        self.fault = Fault(reason, self.t, frozen)
+        if not frozen:
+            self.data.qvel[:] = np.where(np.isfinite(self.data.qvel), self.data.qvel, 0.0)
+            self.hold()
+
+    # ---- sensing ------------------------------------------------------------------------------
+    def _wrench_ext(self, R_site: np.ndarray) -> np.ndarray:
+        """Environment's wrench on the tool at the TCP, base axes, from the wrist F/T sensor.
+
+        MuJoCo's force/torque sensor gives the wrench the flange exerts on the tool (site frame
+        ``_s``). At rest without contact it balances the tool's weight w; the contact wrench is
+        what is left: f_ext = w_s − f_s, m_ext,tcp = −m_s + c × w_s − r_tcp × f_ext (c: tool
+        centre of mass, r_tcp: TCP, both constant in the site frame), i.e. one constant 6×9 map.
+        The tool's inertial forces are not removed (≲ 0.3 N at the accelerations of the skills).
+        """
+        d = self.data
+        x = np.concatenate((d.sensordata[self._ft_force:self._ft_force + 6], R_site.T @ self._tool_weight))
+        y = (self._ft_map @ x).reshape(2, 3)
+        return (y @ R_site.T).reshape(-1)
+
+    def _build_ft_map(self) -> np.ndarray:
+        m = self.model
+        c = m.body_ipos[self._tool_body] - m.site_pos[self._ft_site]
+        r = self.robot.tcp_offset - m.site_pos[self._ft_site]
+
+        def skew(v):
+            return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+        A = np.zeros((6, 9))
+        A[:3, :3] = -np.eye(3)
+        A[:3, 6:] = np.eye(3)
+        A[3:, :3] = skew(r)
+        A[3:, 3:6] = -np.eye(3)
+        A[3:, 6:] = skew(c) - skew(r)
+        return A
+
+    def fixture_state(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for fx in self._fixtures:
+            out.update(fx.state(self.data))
+        return out
+
+    def observe(self) -> Observation:
+        d = self.data
+        q = d.qpos[:7].copy()
+        dq = d.qvel[:7].copy()
+        dyn = self.robot.compute(q, dq)
+        return Observation(t=float(d.time), q=q, dq=dq,
+                           tau_measured=d.sensordata[self._tau_adr:self._tau_adr + 7].copy(),
+                           wrench_ext=self._wrench_ext(d.site_xmat[self._ft_site].reshape(3, 3)), dyn=dyn,
+                           fixture_state=self.fixture_state() if self._fixtures else {},
+                           depth=self._camera.latest)
+
+    @property
+    def depth(self):
+        return self._camera.latest
+
+    # ---- the tick -----------------------------------------------------------------------------
+    def tick(self) -> Observation:
+        m, d, tm = self.model, self.data, self.timing
+        t0 = _PERF()
+        if self.fault is not None and self.fault.frozen:
+            d.time += self.dt  # time goes on so the loop's pacing does; the state stays frozen
+            tm.ticks += 1
+            return self.last_obs
+        obs = self.observe()
+        t1 = _PERF()
+        if not self._started:
+            self.program.start(obs)
+            self._started = True
+        try:
+            tau = apply_limits(np.asarray(self.program.tick(obs), dtype=float), self.tau_cmd, self.dt)
+        except NonFiniteCommand as e:
+            self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
+            self.program.start(obs)
+            self._started = True
+            tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
+        self.tau_cmd = tau
+        info = self.program.info()
+        t2 = _PERF()
+        d.ctrl[:7] = tau
+        if self._pushes:
+            self._apply_pushes()
+        for fx in self._fixtures:
+            fx.pre_step(d)
+        mujoco.mj_step(m, d)
+        t3 = _PERF()
+        reason = self._guard.check_state(d.qpos, d.qvel)
+        if reason is None and self.fault is None:
+            reason = self._guard.check_command(tau, self.dt, obs.dyn.v_tcp)
+        if reason is not None and self.fault is None:
+            self.stop(reason, frozen="non-finite" in reason)
+        self._camera.tick(m, d, float(d.time))
+        t4 = _PERF()
+        self.telemetry.write(np.concatenate(([obs.t], obs.q, obs.dq, tau, obs.dyn.p_tcp, obs.dyn.v_tcp,
+                                             obs.wrench_ext)), info)
+        self.last_obs = obs
+        self.last_info = info
+        t5 = _PERF()
+        tm.dynamics += t1 - t0
+        tm.control += t2 - t1
+        tm.physics += t3 - t2
+        tm.sensing += t4 - t3
+        tm.bookkeeping += t5 - t4
+        tm.ticks += 1
+        return obs
+
+    def _apply_pushes(self):
+        d = self.data
+        d.xfrc_applied[:] = 0.0
+        alive = []
+        for p in self._pushes:
+            if d.time < p.until:
+                d.xfrc_applied[p.body] += p.wrench
+                alive.append(p)
+        self._pushes = alive
+
+    def run(self, n_ticks: int, until: Callable[[Observation], bool] | None = None) -> Observation:
+        """Run up to ``n_ticks`` ticks, or until ``until(obs)`` or the program stops running."""
+        obs = self.last_obs
+        for _ in range(n_ticks):
+            obs = self.tick()
+            if until is not None and until(obs):
+                break
+        return obs

@@ -1,0 +1,88 @@
+"""Output limits of every controller, in one place.
+
+The loop calls :func:`apply_limits` on whatever a Program returns, every tick:
+first the Panda's torque-rate limit (1000 Nm/s, i.e. 1 Nm per 1 ms tick), then its torque
+limit. Rate first, magnitude second: the previous command is inside the magnitude box, so
+clipping to the box afterwards never leaves the rate band. A non-finite command is never
+clipped into something "valid" — it raises :class:`NonFiniteCommand` so the loop holds position
+and reports which controller failed.
+
+Also here: the bounds a force *target* must respect (checked when a controller or target is
+built) and small saturation helpers the controllers share.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from models.panda import TORQUE_LIMITS, TORQUE_RATE_LIMITS
+
+#: Largest contact force, N, and moment, Nm, a force target may ask of the tool. The Panda's
+#: datasheet gives no Cartesian force limit; 60 N is what joints 1–4 (87 Nm) sustain with
+#: margin at the ~0.6 m reach of the workcell, and 10 Nm what the wrist (12 Nm) sustains with
+#: the tool's lever arm. Targets beyond these are refused at construction; at run time the
+#: torque limits below still apply.
+MAX_CONTACT_FORCE = 60.0
+MAX_CONTACT_MOMENT = 10.0
+
+_TAU_MAX = TORQUE_LIMITS.astype(float)
+_TAU_MIN = -_TAU_MAX
+
+
+class ControllerError(RuntimeError):
+    """A controller cannot produce a command; the loop must hold position."""
+
+
+class NonFiniteCommand(ControllerError):
+    """The command (or an input it needs) is NaN/inf."""
+
+
+def is_finite(x: np.ndarray) -> bool:
+    """True if every entry is finite. ``math.isfinite`` of the dot product is one C call; it only
+    misreports entries > 1e154 in magnitude as non-finite, which no torque (Nm) ever is."""
+    return math.isfinite(float(x @ x))
+
+
+def check_finite(tau: np.ndarray, who: str = "controller") -> np.ndarray:
+    """Return ``tau`` if finite, else raise :class:`NonFiniteCommand` naming ``who``."""
+    if not is_finite(tau):
+        raise NonFiniteCommand(f"{who}: non-finite torque command {np.asarray(tau).tolist()}")
+    return tau
+
+
+def apply_limits(tau: np.ndarray, tau_prev: np.ndarray | None, dt: float) -> np.ndarray:
+    """Joint torque command (7,), Nm → the command the Panda accepts.
+
+    ``tau_prev`` is the command applied on the previous tick (None on the first tick: only the
+    magnitude limit applies); ``dt`` the tick, s. Raises :class:`NonFiniteCommand` on NaN/inf.
+    """
+    if not is_finite(tau):
+        raise NonFiniteCommand(f"non-finite torque command {np.asarray(tau).tolist()}")
+    if tau_prev is not None:
+        step = TORQUE_RATE_LIMITS * dt
+        tau = np.minimum(np.maximum(tau, tau_prev - step), tau_prev + step)
+    return np.minimum(np.maximum(tau, _TAU_MIN), _TAU_MAX)
+
+
+def clamp_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    """``v`` scaled down to Euclidean norm ``limit`` if longer (direction kept)."""
+    n2 = float(v @ v)
+    if n2 > limit * limit:
+        return v * (limit / math.sqrt(n2))
+    return v
+
+
+def check_force_target(name: str, f_d) -> None:
+    """Raise ValueError if a desired wrench [f (N); m (Nm)] is beyond what the robot can exert."""
+    f = np.asarray(f_d, dtype=float).reshape(-1)
+    if f.shape != (6,) or not np.all(np.isfinite(f)):
+        raise ValueError(f"{name} must be 6 finite numbers [f (N); m (Nm)], got {f_d!r}")
+    fn, mn = float(np.linalg.norm(f[:3])), float(np.linalg.norm(f[3:]))
+    if fn > MAX_CONTACT_FORCE:
+        raise ValueError(f"{name}: force {fn:.1f} N is beyond what the Panda can exert; "
+                         f"allowed range |f| <= {MAX_CONTACT_FORCE} N")
+    if mn > MAX_CONTACT_MOMENT:
+        raise ValueError(f"{name}: moment {mn:.1f} Nm is beyond what the Panda can exert; "
+                         f"allowed range |m| <= {MAX_CONTACT_MOMENT} Nm")
