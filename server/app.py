@@ -1,0 +1,76 @@
+"""The FastAPI app: its lifespan owns the cell, the run monitor and the 3D view.
+
+``serve(...)`` is what ``reconcell serve`` calls; ``create_app(settings)`` is for tests and
+embedding. Shutdown order (Ctrl-C / SIGTERM → uvicorn → lifespan exit): 3D view stops, the
+active run is aborted and stored, the run monitor and the cell thread are joined, the database
+is disposed. No thread outlives ``serve``.
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from server import errors, static
+from server.db import Database
+from server.routers import faults, health, runs, skills, ws
+from server.security import GuardMiddleware
+from server.service import CellService
+from server.settings import Settings
+
+log = logging.getLogger("reconcell.server")
+
+
+def create_app(settings: Settings, cell_factory=None) -> FastAPI:
+    """``cell_factory(scene) -> Cell`` overrides how the cell is built (tests: a paused cell)."""
+    settings = settings.validate()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        db = Database(settings.db_url)
+        svc = CellService(settings, db, cell_factory)
+        svc.start()
+        viewer = None
+        try:
+            if settings.viewer:
+                from server.viewer import Viewer
+                viewer = Viewer(svc, settings.host, settings.viser_port)
+                viewer.start()
+                svc.viewer_port = viewer.port
+            app.state.service = svc
+            app.state.json_cache = ws._JsonCache()
+            yield
+        finally:
+            if viewer is not None:
+                viewer.stop()
+            svc.stop()
+            db.close()
+
+    app = FastAPI(title="reconcell", version="0.1.0", lifespan=lifespan,
+                  description="Simulated robotic disassembly workcell: skills, runs, telemetry, faults.")
+    errors.install(app)
+    origins = settings.dashboard_origins()
+    app.add_middleware(CORSMiddleware, allow_origins=sorted(origins), allow_methods=["GET", "POST", "PUT"],
+                       allow_headers=["Authorization", "Content-Type"])
+    app.add_middleware(GuardMiddleware, token=settings.token, origins=origins)
+    for r in (health.router, skills.router, runs.router, faults.router, ws.router, static.router):
+        app.include_router(r)
+    app.state.settings = settings
+    return app
+
+
+def serve(host: str | None = None, port: int | None = None, viser_port: int | None = None,
+          db_url: str | None = None, token: str | None = None, log_level: str = "info") -> None:
+    """Run the server until Ctrl-C/SIGTERM. ``None`` arguments fall back to RECONCELL_* env vars,
+    then to the defaults (127.0.0.1:8000, viser on 8080, sqlite:///data/reconcell.db)."""
+    import uvicorn
+    settings = Settings.from_env(host=host, port=port, viser_port=viser_port, db_url=db_url, token=token).validate()
+    app = create_app(settings)
+    logging.basicConfig(level=getattr(logging, log_level.upper(), logging.INFO))
+    # ws_ping: drop dead WebSocket peers; timeout_graceful_shutdown: open WebSockets cannot
+    # hold the shutdown hostage
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=log_level,
+                ws_ping_interval=20, ws_ping_timeout=20, timeout_graceful_shutdown=3)

@@ -1,0 +1,79 @@
+"""Copy a run's per-tick telemetry out of the cell's ring buffer while it runs.
+
+The ring buffer keeps only ~10 s, so waiting for the end would lose the start of a long run.
+The run monitor calls :meth:`RunCapture.harvest` a few times a second; it reads only the rows
+added since the last call (``last(n)``, not ``since(t)``, which copies the whole 10 s window —
+a 6 MB copy under the GIL that would make the 1 kHz loop late).
+
+Memory is bounded: past ``max_rows`` the capture halves its rate (keeps every other row, then
+records every 2nd tick, …), so an hour-long guidance session costs as much as a 2-minute one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAX_ROWS = 120_000  # 2 min at 1 kHz; ~30 MB as float32 for the ~60 columns
+
+
+class RunCapture:
+    def __init__(self, t_start: float, dt: float, max_rows: int = MAX_ROWS):
+        self.t_start = t_start
+        self.dt = dt
+        self.max_rows = max_rows
+        self.stride = 1  # record every stride-th tick
+        self._chunks: list[dict[str, np.ndarray]] = []
+        self._rows = 0
+        self._t_last = t_start - dt / 2  # rows with t > _t_last are new
+        self.fields: list[str] | None = None
+
+    def harvest(self, telemetry, t_now: float, t_end: float | None = None) -> None:
+        """Take the rows in (last harvested, ``t_end`` or now] from ``telemetry``."""
+        n_new = int((t_now - self._t_last) / self.dt) + 50  # a margin for timing jitter
+        data = telemetry.last(max(n_new, 1))
+        t = data["t"]
+        in_time = t > self._t_last + self.dt / 2
+        if t_end is not None:
+            in_time &= t <= t_end + self.dt / 2
+        if not in_time.any():
+            return
+        self._t_last = float(t[in_time][-1])
+        keep = in_time
+        if self.stride > 1:  # keep the decimation phase-locked to the run's start
+            k = np.rint((t - self.t_start) / self.dt).astype(np.int64)
+            keep = in_time & ((k % self.stride) == 0)
+            if not keep.any():
+                return
+        chunk = {k: (v[keep].astype(np.float64) if k == "t" else v[keep].astype(np.float32))
+                 for k, v in data.items()}
+        self.fields = list(chunk)
+        self._chunks.append(chunk)
+        self._rows += len(chunk["t"])
+        if self._rows > self.max_rows:
+            self._halve()
+
+    def _halve(self) -> None:
+        merged = self.arrays()
+        k = np.rint((merged["t"] - self.t_start) / self.dt).astype(np.int64)
+        self.stride *= 2
+        sel = (k % self.stride) == 0
+        self._chunks = [{n: v[sel] for n, v in merged.items()}]
+        self._rows = int(sel.sum())
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / (self.dt * self.stride)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        if not self._chunks:
+            return {"t": np.zeros(0)}
+        if len(self._chunks) > 1:  # compact, so repeated reads of a live run stay cheap
+            self._chunks = [{k: np.concatenate([c[k] for c in self._chunks]) for k in self._chunks[0]}]
+        return dict(self._chunks[0])
+
+
+def downsample(arrays: dict[str, np.ndarray], source_rate: float, rate: float) -> tuple[dict[str, np.ndarray], float]:
+    """Every k-th sample so that the result is at most ``rate`` Hz (instantaneous values, no
+    averaging: a force spike shows at its true height or not at all, never smeared)."""
+    step = max(1, int(np.ceil(source_rate / rate)))
+    return {k: v[::step] for k, v in arrays.items()}, source_rate / step

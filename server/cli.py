@@ -1,0 +1,104 @@
+"""``reconcell``: the command line of the workcell (serve the dashboard, run skills, benchmarks)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+DESCRIPTION = """\
+reconcell — a simulated robotic disassembly workcell (Franka Panda, MuJoCo, 1 kHz torque
+control) with a web dashboard. Start with `reconcell serve` and open the printed URL."""
+
+
+def _env(name: str, default):
+    return os.environ.get(f"RECONCELL_{name}", default)
+
+
+def _serve(args) -> int:
+    from server.app import serve
+
+    return serve(host=args.host, port=args.port, viser_port=args.viser_port, db_url=args.db,
+                 token=args.token) or 0
+
+
+def _bench(args) -> int:
+    mod = importlib.import_module(f"bench.bench_{args.what}")
+    return mod.main(args.rest) or 0
+
+
+def _run(args) -> int:
+    from core.skills.runner import main as run_main
+
+    return run_main(args) or 0
+
+
+def _experiment(args) -> int:
+    from core.experiments import main as exp_main
+
+    return exp_main(args) or 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="reconcell", description=DESCRIPTION,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    s = sub.add_parser("serve", help="start the cell, the API, the 3D view and the dashboard",
+                       description="Start the simulated cell in real-time mode behind the API server and "
+                                   "the dashboard. Every option can also be set by an environment "
+                                   "variable (shown in brackets).")
+    s.add_argument("--host", default=_env("HOST", "127.0.0.1"),
+                   help="interface to bind [RECONCELL_HOST] (default 127.0.0.1; any other needs --token)")
+    s.add_argument("--port", type=int, default=int(_env("PORT", 8000)),
+                   help="HTTP port of the API and dashboard [RECONCELL_PORT] (default 8000)")
+    s.add_argument("--viser-port", type=int, default=int(_env("VISER_PORT", 8080)),
+                   help="port of the live 3D view [RECONCELL_VISER_PORT] (default 8080)")
+    s.add_argument("--db", default=_env("DB", "sqlite:///reconcell.db"),
+                   help="SQLAlchemy database URL for runs and recordings [RECONCELL_DB] "
+                        "(default sqlite:///reconcell.db)")
+    s.add_argument("--token", default=_env("TOKEN", None),
+                   help="access token required for mutating requests and WebSockets [RECONCELL_TOKEN]")
+    s.set_defaults(func=_serve)
+
+    b = sub.add_parser("bench", help="run a benchmark and print its figures",
+                       description="Benchmarks print a table and, as the last line, one JSON object. "
+                                   "loop: per-tick cost and pacing of the 1 kHz loop; control: "
+                                   "controller cost per tick; serve: the server under load. "
+                                   "Options after the name go to the benchmark (try `--help`).")
+    b.add_argument("what", choices=["loop", "control", "serve"], help="which benchmark")
+    b.add_argument("rest", nargs=argparse.REMAINDER, help="options for the benchmark")
+    b.set_defaults(func=_bench)
+
+    r = sub.add_parser("run", help="run one skill headless in fast mode and print its result",
+                       description="Run one skill in a headless simulation as fast as it goes.")
+    r.add_argument("skill", help="skill name (`reconcell run list` lists them)")
+    r.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a skill parameter (repeatable)")
+    r.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    r.add_argument("--plot", metavar="FILE.png", help="save the paper-style figure of the run")
+    r.set_defaults(func=_run)
+
+    e = sub.add_parser("experiment", help="reproduce one of the papers' experiments in simulation",
+                       description="Writes reports/NAME.md, reports/NAME.json and PNG figures.")
+    e.add_argument("name", help="experiment name, e.g. bt-vs-fsm, wiping, levering, unscrewing")
+    e.add_argument("--trials", type=int, default=None, help="number of trials (default: the paper's)")
+    e.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    e.set_defaults(func=_experiment)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return 130
+    except ValueError as e:
+        print(f"reconcell: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

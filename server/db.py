@@ -1,0 +1,122 @@
+"""Persistence: runs, their telemetry and the faults injected, in one SQLAlchemy database.
+
+Every write is one transaction (``with db.begin() as s``), so a crash leaves either the whole
+record or none of it. SQLite runs in WAL mode with synchronous=FULL: a committed run survives a
+power cut, and the dashboard's reads never block the run monitor's writes.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from typing import Any, Iterator
+
+import numpy as np
+from sqlalchemy import JSON, DateTime, Float, ForeignKey, Integer, LargeBinary, String, Text, create_engine, event
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+from server.settings import sqlite_path
+
+
+def utcnow() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class RunRow(Base):
+    __tablename__ = "runs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    skill: Mapped[str] = mapped_column(String(64), index=True)
+    params: Mapped[dict] = mapped_column(JSON)
+    scene_task: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    status: Mapped[str] = mapped_column(String(16), index=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    #: the program's result record (what it reports when it finishes)
+    result: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    #: why it failed or was aborted, in words
+    reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: the exception record of a failure, once the exception pipeline files one
+    exception_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: simulated time span of the run, s
+    t_start: Mapped[float | None] = mapped_column(Float, nullable=True)
+    t_end: Mapped[float | None] = mapped_column(Float, nullable=True)
+
+
+class TelemetryRow(Base):
+    """A run's per-tick telemetry, one compressed .npz per run (fields x samples)."""
+
+    __tablename__ = "telemetry"
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), primary_key=True)
+    fields: Mapped[list] = mapped_column(JSON)
+    n_samples: Mapped[int] = mapped_column(Integer)
+    rate_hz: Mapped[float] = mapped_column(Float)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class FaultRow(Base):
+    __tablename__ = "faults"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    kind: Mapped[str] = mapped_column(String(32))
+    fixture: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    dx: Mapped[float | None] = mapped_column(Float, nullable=True)
+    dy: Mapped[float | None] = mapped_column(Float, nullable=True)
+    task: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+def pack_arrays(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def unpack_arrays(blob: bytes) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+class Database:
+    def __init__(self, url: str):
+        path = sqlite_path(url)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        kw: dict[str, Any] = {}
+        if url.startswith("sqlite"):
+            # the run monitor thread and the request threads share the engine
+            kw["connect_args"] = {"check_same_thread": False, "timeout": 10}
+        self.url = url
+        self.engine = create_engine(url, **kw)
+        if url.startswith("sqlite"):
+            event.listen(self.engine, "connect", _sqlite_pragmas)
+        Base.metadata.create_all(self.engine)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self._lock = threading.Lock()  # SQLite has one writer; serialising here avoids busy retries
+
+    @contextmanager
+    def begin(self) -> Iterator[Session]:
+        """One write transaction: commit on success, roll back everything on any exception."""
+        with self._lock, self._sessions.begin() as s:
+            yield s
+
+    @contextmanager
+    def read(self) -> Iterator[Session]:
+        with self._sessions() as s:
+            yield s
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+
+def _sqlite_pragmas(dbapi_conn, _record) -> None:
+    cur = dbapi_conn.cursor()
+    cur.execute("PRAGMA journal_mode=WAL")
+    cur.execute("PRAGMA synchronous=FULL")
+    cur.execute("PRAGMA foreign_keys=ON")
+    cur.close()

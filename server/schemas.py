@@ -1,0 +1,194 @@
+"""The API's contract: every request and response body is one of these pydantic models.
+
+Request models forbid unknown fields, so a typo is a 422 naming the field instead of a value
+silently ignored.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime, timezone
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+RunStatus = Literal["queued", "running", "succeeded", "failed", "aborted"]
+ACTIVE_STATUSES = ("queued", "running")
+CellMode = Literal["realtime", "fast", "paused"]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ErrorOut(BaseModel):
+    """Every 4xx: ``message`` is one sentence for the operator; ``detail`` is machine-readable."""
+
+    message: str
+    detail: Any = None
+
+
+class HealthOut(BaseModel):
+    status: Literal["ok", "degraded"]
+    cell_running: bool
+    mode: str
+    t: float = Field(description="simulated time, s")
+    auth_required: bool
+    viewer_port: int | None
+    active_run: int | None
+
+
+class SkillOut(BaseModel):
+    name: str
+    description: str
+    scene_task: str | None
+    parameters: dict[str, Any] = Field(description="JSON schema of the parameters")
+
+
+class RunCreate(Strict):
+    params: dict[str, Any] = Field(default_factory=dict,
+                                   description="the skill's parameters; see GET /api/skills for the schema")
+
+
+def _utc(v):
+    """SQLite drops the zone of stored datetimes; they are all UTC."""
+    if isinstance(v, datetime) and v.tzinfo is None:
+        return v.replace(tzinfo=timezone.utc)
+    return v
+
+
+class RunOut(BaseModel):
+    _tz = field_validator("created_at", "started_at", "finished_at", mode="after")(_utc)
+    id: int
+    skill: str
+    params: dict[str, Any]
+    scene_task: str | None
+    status: RunStatus
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    result: dict[str, Any] | None
+    reason: str | None
+    exception_id: int | None
+    t_start: float | None
+    t_end: float | None
+
+
+class RunPage(BaseModel):
+    items: list[RunOut]
+    total: int
+    offset: int
+    limit: int
+
+
+class TelemetryOut(BaseModel):
+    run_id: int
+    status: RunStatus
+    fields: list[str]
+    rate_hz: float = Field(description="rate of the returned samples")
+    source_rate_hz: float = Field(description="rate the cell recorded at")
+    t: list[float]
+    series: dict[str, list[Any]] = Field(description="per field: a list of numbers, or of vectors")
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be a finite number")
+    return v
+
+
+class PerturbFixture(Strict):
+    kind: Literal["perturb_fixture"]
+    fixture: str = Field(description="a fixture of the current scene")
+    dx: float = Field(0.0, ge=-0.05, le=0.05, description="shift along x, m")
+    dy: float = Field(0.0, ge=-0.05, le=0.05, description="shift along y, m")
+
+    _fin = field_validator("dx", "dy")(_finite)
+
+
+class ResetScene(Strict):
+    kind: Literal["reset"]
+    task: str | None = Field(None, description="a TASK_SCENES key; default: keep the current task")
+
+
+FaultCreate = Annotated[PerturbFixture | ResetScene, Field(discriminator="kind")]
+
+
+class FaultOut(BaseModel):
+    _tz = field_validator("created_at", mode="after")(_utc)
+    id: int
+    kind: str
+    fixture: str | None
+    dx: float | None
+    dy: float | None
+    task: str | None
+    created_at: datetime
+
+
+class SceneOut(BaseModel):
+    task: str
+    tool: str
+    fixtures: list[str]
+    fixture_offsets: dict[str, tuple[float, float]]
+    tasks: list[str] = Field(description="tasks a reset may switch to")
+
+
+class FaultsOut(BaseModel):
+    scene: SceneOut
+    items: list[FaultOut]
+
+
+class CellOut(BaseModel):
+    mode: str
+    loop: dict[str, Any]
+
+
+class CellUpdate(Strict):
+    mode: CellMode
+
+
+class GuidancePose(Strict):
+    position: tuple[float, float, float] = Field(description="TCP target position in the base frame, m")
+    wxyz: tuple[float, float, float, float] = Field((0.0, 1.0, 0.0, 0.0), description="unit quaternion")
+
+    @field_validator("position")
+    @classmethod
+    def _pos(cls, v):
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("position must be finite")
+        if not (-1.2 <= v[0] <= 1.2 and -1.2 <= v[1] <= 1.2 and -0.1 <= v[2] <= 1.5):
+            raise ValueError("position out of the workspace: x, y within ±1.2 m, z within [-0.1, 1.5] m")
+        return v
+
+    @field_validator("wxyz")
+    @classmethod
+    def _quat(cls, v):
+        n = math.sqrt(sum(x * x for x in v)) if all(math.isfinite(x) for x in v) else float("nan")
+        if not (abs(n - 1.0) < 1e-3):
+            raise ValueError(f"wxyz must be a unit quaternion (norm 1 ± 0.001), norm is {n:.4g}")
+        return v
+
+
+class GuidanceInput(Strict):
+    """One operator input: a target pose for the hand, or a wrench to apply (not both)."""
+
+    pose: GuidancePose | None = None
+    wrench: tuple[float, float, float, float, float, float] | None = Field(
+        None, description="[fx, fy, fz (N, within ±50); mx, my, mz (Nm, within ±10)], base axes")
+
+    @field_validator("wrench")
+    @classmethod
+    def _wrench(cls, v):
+        if v is None:
+            return v
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("wrench must be finite")
+        if max(abs(x) for x in v[:3]) > 50 or max(abs(x) for x in v[3:]) > 10:
+            raise ValueError("wrench out of range: forces within ±50 N, moments within ±10 Nm")
+        return v
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.pose is None) == (self.wrench is None):
+            raise ValueError("send exactly one of 'pose' or 'wrench'")
+        return self

@@ -1,0 +1,64 @@
+"""The dashboard's files: web/*.html|js|css, and the dist/ folders of the npm libraries it uses.
+
+No StaticFiles mount of web/: node_modules holds thousands of files nobody needs to reach, and a
+generic mount is one path bug away from serving the repo. Requests resolve to a real path that
+must lie inside web/ (or inside one allow-listed library's dist/) with a known extension.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter
+from fastapi.responses import FileResponse
+
+from server.errors import not_found
+
+WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+#: URL name -> the library's folder of built files (installed by `npm ci` from web/package-lock.json)
+VENDOR = {"uplot": WEB_DIR / "node_modules" / "uplot" / "dist"}
+TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+         ".mjs": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
+         ".svg": "image/svg+xml", ".png": "image/png", ".ico": "image/x-icon"}
+
+router = APIRouter(include_in_schema=False)
+
+
+def _inside(base: Path, rel: str) -> Path | None:
+    try:
+        p = (base / rel).resolve(strict=True)
+    except (OSError, RuntimeError):
+        return None
+    if not p.is_file() or not p.is_relative_to(base.resolve()) or p.suffix not in TYPES:
+        return None
+    return p
+
+
+def _send(p: Path) -> FileResponse:
+    # no-cache: the operator always gets the dashboard that matches the running server
+    return FileResponse(p, media_type=TYPES[p.suffix], headers={"Cache-Control": "no-cache"})
+
+
+@router.get("/")
+def index():
+    return _send(WEB_DIR / "index.html")
+
+
+@router.get("/static/{path:path}")
+def web_file(path: str):
+    if path.startswith("node_modules") or "/node_modules" in path:
+        raise not_found(f"/static/{path}")
+    p = _inside(WEB_DIR, path)
+    if p is None:
+        raise not_found(f"/static/{path}")
+    return _send(p)
+
+
+@router.get("/vendor/{lib}/{path:path}")
+def vendor_file(lib: str, path: str):
+    base = VENDOR.get(lib)
+    p = _inside(base, path) if base is not None and base.is_dir() else None
+    if p is None:
+        hint = " (run `cd web && npm ci`)" if base is not None and not base.is_dir() else ""
+        raise not_found(f"/vendor/{lib}/{path}{hint}")
+    return _send(p)

@@ -1,0 +1,230 @@
+"""The live 3D view: a viser server on its own port, updated at 30 Hz from cell snapshots.
+
+What it shows: the Panda's links (collision STLs via trimesh), the workcell's primitive geoms
+(table, fixtures, tool) from the scene's MjModel, an arrow for the external wrench at the TCP,
+the goal and target frames, contact points, and a transform-controls gizmo — the operator's
+hand in guidance mode.
+
+How it moves: each body is a viser frame node whose position/wxyz is set directly. The body
+poses come from our *own* MjData of the same model, fed with the snapshot's joint positions and
+run through ``mj_kinematics`` (the cell's MjData is never touched). Measured on this machine
+(2 cores, no client connected): setting position + wxyz of one frame costs ~75 µs, so the 11
+moving bodies cost ~0.8 ms per update. ViserUrdf.update_cfg does the same job through yourdfpy's
+forward kinematics and costs 1.5–3 ms per call (figure from the project brief; yourdfpy is not
+installed here to re-measure it), i.e. 2–4× more GIL time stolen from the 1 kHz loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+log = logging.getLogger("reconcell.viewer")
+
+RATE_HZ = 30.0
+FORCE_SCALE = 0.01  # m of arrow per N
+ROBOT_BODIES = tuple(f"panda_link{i}" for i in range(8))
+
+
+def _rgb(rgba) -> tuple[int, int, int]:
+    return tuple(int(255 * float(c)) for c in rgba[:3])
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+class Viewer:
+    def __init__(self, svc, host: str, port: int):
+        self.svc = svc
+        self.host, self.port = host, port
+        self.server = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._scene_lock = threading.Lock()
+        self._pending_scene = None
+        self._bodies: dict[int, object] = {}  # movable body id -> frame handle
+        self._dragging = False
+        self.update_ms = 0.0  # last update's cost, for the benchmark and the logs
+
+    # ---- life ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        import viser
+        self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
+        self.port = self.server.get_port()
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = (1.6, -1.2, 1.1)
+        self.server.initial_camera.look_at = (0.35, 0.0, 0.25)
+        self._build_static()
+        self._build_scene(self.svc.scene)
+        self.svc.scene_listeners.append(self._on_scene)
+        self._thread = threading.Thread(target=self._loop, name="reconcell-viewer", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=3)
+        if self._on_scene in self.svc.scene_listeners:
+            self.svc.scene_listeners.remove(self._on_scene)
+        if self.server is not None:
+            self.server.stop()
+
+    def _on_scene(self, scene) -> None:
+        with self._scene_lock:  # rebuilt by the viewer thread, not inside the request
+            self._pending_scene = scene
+
+    # ---- scene --------------------------------------------------------------------------------
+    def _build_static(self) -> None:
+        sc = self.server.scene
+        sc.add_grid("/grid", width=2.0, height=2.0, position=(0.3, 0.0, -0.041), cell_size=0.1)
+        self.wrench = sc.add_arrows("/wrench", points=np.zeros((1, 2, 3), np.float32), colors=(230, 60, 30),
+                                    shaft_radius=0.004, head_radius=0.01, head_length=0.02)
+        self.contacts = sc.add_point_cloud("/contacts", points=np.zeros((1, 3), np.float32),
+                                           colors=(255, 200, 0), point_size=0.012, visible=False)
+        self.goal = sc.add_frame("/goal", axes_length=0.08, axes_radius=0.004, visible=False)
+        self.target = sc.add_frame("/target", axes_length=0.06, axes_radius=0.003, visible=False)
+        self.hand = sc.add_transform_controls("/hand", scale=0.15, opacity=0.9)
+        self.hand.on_drag_start(lambda _e: setattr(self, "_dragging", True))
+        self.hand.on_drag_end(lambda _e: setattr(self, "_dragging", False))
+        self.hand.on_update(self._on_hand)
+
+    def _build_scene(self, scene) -> None:
+        """(Re)build the bodies of a scene: robot meshes, tool and fixture primitives."""
+        import trimesh
+        from models import panda
+        from models.workcell import build_workcell
+        sc = self.server.scene
+        for h in list(self._bodies.values()) + list(getattr(self, "_static_nodes", [])):
+            h.remove()
+        self._bodies, self._static_nodes = {}, []
+        m = build_workcell(scene)
+        self.model, self.data = m, mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
+        mujoco.mj_kinematics(m, self.data)
+        for b in range(1, m.nbody):
+            name = m.body(b).name or f"body{b}"
+            static = m.body_weldid[b] == 0
+            node = sc.add_frame(f"/world/{name}", show_axes=False, position=self.data.xpos[b],
+                                wxyz=self.data.xquat[b])
+            (self._static_nodes.append(node) if static else self._bodies.__setitem__(b, node))
+            if name in ROBOT_BODIES:
+                mesh = trimesh.load(panda.mesh_path(name), force="mesh")
+                sc.add_mesh_trimesh(f"/world/{name}/mesh", mesh)
+                continue
+            for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
+                self._add_geom(f"/world/{name}/g{g}", m, g)
+        for g in range(m.body_geomadr[0], m.body_geomadr[0] + m.body_geomnum[0]):  # world geoms: the table
+            node = self._add_geom(f"/world/static/g{g}", m, g)
+            if node is not None:
+                self._static_nodes.append(node)
+
+    def _add_geom(self, path: str, m, g: int):
+        sc = self.server.scene
+        t, size = int(m.geom_type[g]), m.geom_size[g]
+        kw = dict(color=_rgb(m.geom_rgba[g]), position=m.geom_pos[g], wxyz=m.geom_quat[g])
+        if m.geom_rgba[g][3] < 0.99:
+            kw["opacity"] = float(m.geom_rgba[g][3])
+        if t == mujoco.mjtGeom.mjGEOM_BOX:
+            return sc.add_box(path, dimensions=2 * size, **kw)
+        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            return sc.add_cylinder(path, radius=float(size[0]), height=2 * float(size[1]), **kw)
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            return sc.add_icosphere(path, radius=float(size[0]), **kw)
+        if t == mujoco.mjtGeom.mjGEOM_CAPSULE:  # shown as its cylinder; the caps are cosmetic
+            return sc.add_cylinder(path, radius=float(size[0]), height=2 * float(size[1] + size[0]), **kw)
+        if t == mujoco.mjtGeom.mjGEOM_MESH:
+            mid = int(m.geom_dataid[g])
+            va, vn = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+            fa, fn = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+            import trimesh
+            mesh = trimesh.Trimesh(m.mesh_vert[va:va + vn].copy(), m.mesh_face[fa:fa + fn].copy(), process=False)
+            mesh.visual.face_colors = list(_rgb(m.geom_rgba[g])) + [255]
+            return sc.add_mesh_trimesh(path, mesh, position=m.geom_pos[g], wxyz=m.geom_quat[g])
+        return None  # planes, height fields: not used by the workcell
+
+    # ---- updates ------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        period = 1.0 / RATE_HZ
+        nxt = time.monotonic()
+        while not self._stop.is_set():
+            nxt += period
+            try:
+                with self._scene_lock:
+                    scene, self._pending_scene = self._pending_scene, None
+                if scene is not None:
+                    self._build_scene(scene)
+                self.update(self.svc.snapshot())
+            except Exception:  # the view must never take the server down; log and keep going
+                log.exception("viewer update")
+            delay = nxt - time.monotonic()
+            if delay < 0:
+                nxt = time.monotonic()
+            elif self._stop.wait(delay):
+                break
+
+    def update(self, snap: dict) -> None:
+        t0 = time.perf_counter()
+        m, d = self.model, self.data
+        q = snap.get("q")
+        if q is not None:
+            d.qpos[:7] = q
+        fq = snap.get("fixture_qpos")  # fixture joints (lid hinge, screw), when the snapshot has them
+        if fq is not None and len(fq) == m.nq - 7:
+            d.qpos[7:] = fq
+        mujoco.mj_kinematics(m, d)
+        with self.server.atomic():
+            for b, node in self._bodies.items():
+                node.position = d.xpos[b]
+                node.wxyz = d.xquat[b]
+            p = np.asarray(snap.get("p_tcp", d.site_xpos[m.site("tcp").id]), dtype=np.float32)
+            w = np.asarray(snap.get("wrench_ext", np.zeros(6)), dtype=np.float32)[:3]
+            self.wrench.points = np.stack([p, p + w * FORCE_SCALE])[None]
+            self.wrench.visible = bool(np.linalg.norm(w) > 0.5)
+            self._update_frames(snap, p)
+            self._update_contacts(snap.get("contacts"))
+        self.update_ms = (time.perf_counter() - t0) * 1e3
+
+    def _update_frames(self, snap: dict, p_tcp: np.ndarray) -> None:
+        info = ((snap.get("program") or {}).get("info")) or {}
+        for handle, key in ((self.goal, "goal"), (self.target, "target")):
+            pose = info.get(key) or snap.get(key)
+            ok = isinstance(pose, dict) and "position" in pose
+            handle.visible = ok
+            if ok:
+                handle.position = pose["position"]
+                handle.wxyz = pose.get("wxyz", (1.0, 0.0, 0.0, 0.0))
+        if not self._dragging:  # the hand rests on the TCP until the operator grabs it
+            self.hand.position = p_tcp
+            quat = snap.get("quat_tcp") or snap.get("quat")
+            if quat is not None and len(quat) == 4:
+                self.hand.wxyz = quat
+
+    def _update_contacts(self, contacts) -> None:
+        pts = [c.get("pos") for c in contacts or () if isinstance(c, dict) and c.get("pos") is not None]
+        if pts:
+            self.contacts.points = np.asarray(pts, dtype=np.float32).reshape(-1, 3)
+            self.contacts.colors = np.tile(np.array([[255, 200, 0]], np.uint8), (len(pts), 1))
+        self.contacts.visible = bool(pts)
+
+    def _on_hand(self, _event) -> None:
+        """The gizmo moved: in guidance mode it is the operator's hand, so forward its pose.
+
+        With a token configured the viser port cannot check it, so the view is then read-only
+        and guidance goes through the authenticated /ws/guidance instead."""
+        if not self._dragging or self.svc.settings.auth_required:
+            return
+        if not self.svc.guidance_state()["active"]:
+            return
+        try:
+            self.svc.send_input({"pose": {"position": [float(x) for x in self.hand.position],
+                                          "wxyz": [float(x) for x in self.hand.wxyz]}})
+        except ValueError as e:
+            log.warning("guidance input refused: %s", e)
