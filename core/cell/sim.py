@@ -27,6 +27,7 @@ from models.fixtures import FIXTURES
 from models.workcell import FT_SITE, SceneConfig, build_workcell
 
 _PERF = time.perf_counter
+BRAKE_DAMPING = 300.0  # Nms/rad per joint while the robot is stopped
 
 
 @dataclass
@@ -134,8 +135,13 @@ class Simulator:
         """Safe stop: the robot holds where it is; programs are refused until reset."""
         self.fault = Fault(reason, self.t, frozen)
         if not frozen:
-            self.data.qvel[:] = np.where(np.isfinite(self.data.qvel), self.data.qvel, 0.0)
-            self.hold()
+            # Engage the brakes, as the Panda's safety stop does: heavy joint damping (integrated
+            # implicitly, so stable) that the motor torque limits do not cap. A reset builds a
+            # fresh model without it.
+            self.model.dof_damping[:7] = BRAKE_DAMPING
+            # hold inside the joint range: a target beyond a limit would fight the limit constraint
+            q = np.clip(self.data.qpos[:7], self.model.jnt_range[:7, 0], self.model.jnt_range[:7, 1])
+            self.set_program(JointHold(q_hold=q))
 
     # ---- sensing ------------------------------------------------------------------------------
     def _wrench_ext(self, R_site: np.ndarray) -> np.ndarray:

@@ -1,0 +1,142 @@
+"""``reconcell bench loop``: what the 1 kHz loop costs beside a bare ``mj_step``, and how well it
+keeps time in real-time mode, alone and beside a busy pure-Python thread.
+
+Everything is measured side by side in one run (this machine is noisy): for each scene the loop
+and a bare mj_step loop start from the same saved state with the same torques.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import threading
+import time
+
+import mujoco
+import numpy as np
+
+from core.cell import Cell, CellConfig
+from core.cell.camera import CameraConfig
+from core.cell.sim import SimOptions, Simulator
+from core.control.joint_hold import JointHold
+from core.ik import R_down, solve_ik
+from models.panda import Q_HOME
+from models.workcell import SceneConfig
+
+
+def _press_scene() -> tuple[SceneConfig, np.ndarray, np.ndarray]:
+    """Peg A pressed 3 mm into the plate by a stiff joint hold (the plate stands in for the hole's
+    bottom when the peg board is absent)."""
+    try:
+        from models.fixtures import hole_pose
+
+        pos, _ = hole_pose("A")
+        scene = SceneConfig.for_task("insertion_A")
+        above, below = pos + [0, 0, 0.002], pos + [0, 0, -0.003]
+    except ImportError:
+        scene = SceneConfig(tool="peg_A", fixtures=("plate",))
+        above, below = np.array([0.5, 0, 0.101]), np.array([0.5, 0, 0.097])
+    return scene, above, below
+
+
+def _measure(sim: Simulator, n: int) -> dict:
+    """Loop cost per tick vs bare mj_step from the same state with the loop's last torques."""
+    m, d = sim.model, sim.data
+    state = np.zeros(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    sim.timing.__init__()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sim.tick()
+    loop = (time.perf_counter() - t0) / n
+    split = sim.timing.per_tick_us()
+    mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    d.ctrl[:7] = sim.tau_cmd
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    bare = (time.perf_counter() - t0) / n
+    return {"loop_us": loop * 1e6, "bare_us": bare * 1e6, "split_us": split,
+            "overhead_ratio": (loop - bare) / bare, "bare_rtf": m.opt.timestep / bare,
+            "loop_rtf": m.opt.timestep / loop}
+
+
+def _tick_costs(n: int, camera: CameraConfig) -> dict[str, dict]:
+    out = {}
+    opts = SimOptions(camera=camera)
+    free = Simulator(SceneConfig.for_task("free"), opts)
+    free.run(200)
+    out["free"] = _measure(free, n)
+    scene, above, below = _press_scene()
+    press = Simulator(scene, opts)
+    press.set_qpos(solve_ik(press.robot, above, R_down(), Q_HOME))
+    press.set_program(JointHold(q_hold=solve_ik(press.robot, below, R_down(), Q_HOME)))
+    press.run(500)
+    out["press"] = _measure(press, n)
+    out["press"]["contacts"] = int(press.data.ncon)
+    return out
+
+
+def _busy(stop: threading.Event) -> None:
+    x = 0
+    while not stop.is_set():
+        for i in range(1000):
+            x += i * i
+
+
+def _paced(seconds: float, busy: bool) -> dict:
+    cell = Cell(CellConfig(mode="realtime"))
+    stop = threading.Event()
+    th = threading.Thread(target=_busy, args=(stop,), daemon=True) if busy else None
+    cell.start()
+    if th:
+        th.start()
+    time.sleep(0.5)  # warm-up: the first ticks pay for imports and caches
+    s0 = cell.snapshot().loop
+    time.sleep(seconds)
+    s1 = cell.snapshot().loop
+    stop.set()
+    cell.stop()
+    ticks = s1.ticks - s0.ticks
+    late = s1.late_ticks - s0.late_ticks
+    return {"ticks": ticks, "late_ticks": late, "late_fraction": late / max(ticks, 1),
+            "rtf": ticks * 1e-3 / seconds}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="reconcell bench loop", description=__doc__)
+    ap.add_argument("--ticks", type=int, default=5000, help="ticks per cost measurement (default 5000)")
+    ap.add_argument("--paced-seconds", type=float, default=30.0, help="length of each paced run, s")
+    args = ap.parse_args(argv)
+    if args.ticks < 100 or args.paced_seconds <= 0:
+        ap.error("--ticks must be ≥ 100 and --paced-seconds > 0")
+
+    with_cam = _tick_costs(args.ticks, CameraConfig())
+    no_cam = _tick_costs(args.ticks, CameraConfig(rate_hz=0))
+    print(f"{'scene':<8}{'camera':<8}{'bare µs':>9}{'loop µs':>9}{'physics':>9}{'dynamics':>9}"
+          f"{'control':>9}{'sensing':>9}{'bookkp':>9}{'overhead':>10}")
+    for cam, res in (("10 Hz", with_cam), ("off", no_cam)):
+        for name, r in res.items():
+            s = r["split_us"]
+            print(f"{name:<8}{cam:<8}{r['bare_us']:9.1f}{r['loop_us']:9.1f}{s['physics']:9.1f}"
+                  f"{s['dynamics']:9.1f}{s['control']:9.1f}{s['sensing']:9.1f}{s['bookkeeping']:9.1f}"
+                  f"{r['overhead_ratio']:10.2f}")
+    alone = _paced(args.paced_seconds, busy=False)
+    busy = _paced(args.paced_seconds, busy=True)
+    print(f"\npaced {args.paced_seconds:.0f} s alone: late {alone['late_ticks']}/{alone['ticks']} "
+          f"= {alone['late_fraction']:.5f}; beside a busy thread: late {busy['late_ticks']}/"
+          f"{busy['ticks']} = {busy['late_fraction']:.5f} (goal < 0.001)")
+    figures = {
+        "bare_rtf": round(with_cam["press"]["bare_rtf"], 2),
+        "loop_rtf": round(with_cam["press"]["loop_rtf"], 2),
+        "overhead_ratio": round(with_cam["press"]["overhead_ratio"], 3),
+        "free_bare_rtf": round(with_cam["free"]["bare_rtf"], 2),
+        "free_loop_rtf": round(with_cam["free"]["loop_rtf"], 2),
+        "free_overhead_ratio": round(with_cam["free"]["overhead_ratio"], 3),
+        "press_overhead_ratio_camera_off": round(no_cam["press"]["overhead_ratio"], 3),
+        "free_overhead_ratio_camera_off": round(no_cam["free"]["overhead_ratio"], 3),
+        "late_fraction": alone["late_fraction"],
+        "late_fraction_busy": busy["late_fraction"],
+    }
+    print(json.dumps(figures))
+    return 0
