@@ -21,7 +21,7 @@ def _sim_above_plate(height: float, cfg: CameraConfig) -> Simulator:
 def test_depth_of_a_plane_at_known_distance():
     cfg = CameraConfig(width=32, height=24, rate_hz=10.0)
     sim = _sim_above_plate(0.15, cfg)
-    sim.run(120)  # one frame is captured at t=0 and spread over 50 ticks
+    sim.run(20)  # one frame is captured at t=0 and cast over the next 8 ticks
     frame = sim.depth
     assert frame is not None and frame.depth.shape == (24, 24 * 32 // 24)
     cam_z = sim.data.site_xpos[sim.model.site(CAMERA_SITE).id][2]

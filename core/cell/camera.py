@@ -2,8 +2,9 @@
 
 A frame is captured from a frozen copy of the scene (its own MjData, positions copied at the
 capture tick) and its rays are cast in chunks over the following ticks, so no single tick pays
-for a whole image (64×48 ≈ 2 ms at once) and the image is still one instant: deterministic in
-step-N and fast mode. The frame is published when its last chunk is done.
+for a whole image (64×48 ≈ 1.5-2.3 ms at once) and the image is still one instant:
+deterministic in step-N and fast mode. The frame is published when its last chunk is done,
+``chunks`` ticks after capture.
 """
 
 from __future__ import annotations
@@ -28,8 +29,10 @@ class CameraConfig:
     rate_hz: float = 10.0  # 0 switches the camera off
     fov_y_deg: float = 45.0
     max_range: float = 2.0  # m
-    #: fraction of the frame period over which a frame's rays are spread
-    spread: float = 0.5
+    #: a frame's rays are cast in this many chunks, one per tick. mj_multiRay has a fixed cost
+    #: per call (64×48 on the peg board: 1.5 ms in one call, 4.3 ms in 50 calls), so few large
+    #: chunks: 8 keeps each well under a tick (≤ 0.3 ms) at the default resolution.
+    chunks: int = 8
 
     def __post_init__(self):
         if not (4 <= self.width <= 640 and 4 <= self.height <= 480):
@@ -38,8 +41,11 @@ class CameraConfig:
             raise ValueError(f"camera rate_hz must be within [0, 100], got {self.rate_hz}")
         if not 1.0 <= self.fov_y_deg <= 150.0:
             raise ValueError(f"camera fov_y_deg must be within [1, 150], got {self.fov_y_deg}")
-        if not 0.0 < self.spread <= 1.0:
-            raise ValueError(f"camera spread must be within (0, 1], got {self.spread}")
+        if not 1 <= self.chunks <= 100:
+            raise ValueError(f"camera chunks must be within 1..100, got {self.chunks}")
+        if self.rate_hz > 0 and self.chunks * 1e-3 > 1.0 / self.rate_hz:
+            raise ValueError(f"{self.chunks} chunks (one per 1 ms tick) do not fit in a frame period "
+                             f"of {1e3 / self.rate_hz:.1f} ms")
 
 
 def ray_directions(cfg: CameraConfig) -> np.ndarray:
@@ -55,15 +61,14 @@ def ray_directions(cfg: CameraConfig) -> np.ndarray:
 class RayCamera:
     """Owns the camera's frozen MjData; ``tick(m, d, t)`` does at most one chunk of rays."""
 
-    def __init__(self, m: mujoco.MjModel, cfg: CameraConfig, dt: float):
+    def __init__(self, m: mujoco.MjModel, cfg: CameraConfig):
         self.cfg = cfg
         self.site = m.site(CAMERA_SITE).id
         self.rays_cam = ray_directions(cfg)
         self.n = cfg.width * cfg.height
         self.enabled = cfg.rate_hz > 0
         self.period = 1.0 / cfg.rate_hz if self.enabled else math.inf
-        ticks = max(1, int(self.period * cfg.spread / dt)) if self.enabled else 1
-        self.chunk = math.ceil(self.n / ticks)
+        self.chunk = math.ceil(self.n / cfg.chunks)
         self._d = mujoco.MjData(m)
         self._next_t = 0.0
         self._pos = np.zeros(3)

@@ -38,7 +38,12 @@ MODES = ("realtime", "fast", "paused")
 #: The busiest Python thread keeps the GIL for the switch interval (5 ms by default); the loop
 #: releases it in every mj_step, so with the default it would wait up to 5 ms per tick beside a
 #: busy thread. 0.2 ms bounds that wait well below a tick (measured: `reconcell bench loop`).
-SWITCH_INTERVAL = 2e-4
+SWITCH_INTERVAL = 1e-4
+
+
+#: In real-time mode a tick may run up to this much before its wall-clock time: waking once per
+#: two ticks halves the sleeps, whose wake-up latency (≈ 0.2 ms here) is the main jitter.
+REALTIME_LEAD = 1e-3
 
 
 @dataclass
@@ -177,13 +182,11 @@ class Cell:
                 if mode == "fast":
                     self._tick()
                     continue
-                # realtime: run every tick that is due, then sleep until the next one
+                # realtime: run every tick due within REALTIME_LEAD, then sleep until the next one
                 now = time.perf_counter()
                 due = sched_wall + (self._sim.t - sched_sim) + dt
-                if now < due:
-                    slack = due - now
-                    if slack > 2e-4:
-                        time.sleep(slack - 1e-4)
+                if now < due - REALTIME_LEAD:
+                    time.sleep(due - REALTIME_LEAD - now)
                     continue
                 if now - due > 1e-3:
                     self._late_ticks += 1

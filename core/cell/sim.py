@@ -90,7 +90,7 @@ class Simulator:
         self._tool_weight = m.body_mass[tool] * -m.opt.gravity  # N, the weight vector
         assert self._ft_torque == self._ft_force + 3, "F/T sensors must be adjacent"
         self._ft_map = self._build_ft_map()
-        self._camera = RayCamera(m, self.options.camera, self.dt)
+        self._camera = RayCamera(m, self.options.camera)
         self._guard = InstabilityGuard(self.options.guard)
         self._pushes: list[_Push] = []
         mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
