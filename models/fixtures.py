@@ -98,7 +98,8 @@ def _material(g: mujoco.MjsGeom, params: contact.ContactParams, friction: float)
 def _rect_fill(half: float, holes: list[tuple[float, float, float, float]]):
     """Cover the square [-half, half]^2 minus the union of rectangles ``holes`` (x0, x1, y0, y1)
     with few axis-aligned rectangles: cut on every hole edge, keep the grid cells outside all
-    holes, merge runs along x. Exact, so hole walls sit precisely where the holes say."""
+    holes, merge runs along x and stack equal runs along y. Exact, so the hole walls sit
+    precisely where the holes say."""
     xs = sorted({-half, half, *(v for h in holes for v in h[:2])})
     ys = sorted({-half, half, *(v for h in holes for v in h[2:])})
     out = []
@@ -114,7 +115,15 @@ def _rect_fill(half: float, holes: list[tuple[float, float, float, float]]):
                 run = None
         if run:
             out.append((run[0], run[1], y0, y1))
-    return out
+    merged: list[tuple[float, float, float, float]] = []  # stack rows with equal x spans
+    for r in out:
+        prev = next((k for k, q in enumerate(merged) if q[:2] == r[:2] and q[3] == r[2]), None)
+        if prev is None:
+            merged.append(r)
+        else:
+            q = merged[prev]
+            merged[prev] = (q[0], q[1], q[2], r[3])
+    return merged
 
 
 # ---------------------------------------------------------------------------------------------
@@ -245,15 +254,16 @@ def _plate(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
 # plate rises. A detent latch holds it shut up to LATCH_TORQUE.
 
 LID_ORIGIN = (0.42, 0.33, 0.0)  # housing centre at table level, m (clear of board and surface)
-LID_HINGE = (-0.010, 0.0, 0.040)  # hinge axis point relative to the origin, m; axis along base y
+LID_HINGE = (-0.005, 0.0, 0.040)  # hinge axis point relative to the origin, m; axis along base y
 LID_LENGTH = 0.060  # m, hinge to the lid plate's far edge
 LID_HALF_WIDTH = 0.050  # m, along the hinge axis
-TAIL_LENGTH = 0.033  # m, hinge to the tail's front edge
+TAIL_LENGTH = 0.040  # m, hinge to the tail's front edge
 TAIL_DROP = 0.008  # m, tail top below the housing top: the slot the lever tip enters
-LEVER_ARM = 0.025  # m, nominal push point on the tail, measured from the hinge along -x
-LATCH_TORQUE = 0.15  # N·m the latch holds before it lets go (≈ 6.5 N at LEVER_ARM with gravity)
+LEVER_ARM = 0.022  # m, nominal push point on the tail, measured from the hinge along -x;
+#: short enough that the tail (which swings back as it drops) is still under it at LID_MAX_ANGLE
+LATCH_TORQUE = 0.15  # N·m the latch holds before it lets go (≈ 7.4 N at LEVER_ARM with gravity)
 LATCH_ANGLE = 0.01  # rad: the detent spring is LATCH_TORQUE/LATCH_ANGLE stiff up to this angle
-LID_MAX_ANGLE = 0.75  # rad, the tail reaches the slot floor
+LID_MAX_ANGLE = 0.70  # rad, the tail's front edge reaches the slot floor
 LID_OPEN_ANGLE = 0.35  # rad: levering has succeeded once lid_angle passes this
 _LID_MASS, _TAIL_MASS = 0.06, 0.03  # kg, aluminium-plastic lid and tail
 
@@ -261,21 +271,24 @@ _LID_MASS, _TAIL_MASS = 0.06, 0.03  # kg, aluminium-plastic lid and tail
 def _lid(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
     house = spec.worldbody.add_body(name="lid_housing", pos=list(pos))
     grey = (0.35, 0.37, 0.4, 1)
-    hx, hy, top = 0.055, 0.055, LID_HINGE[2]
-    floor = 0.010  # slot floor, m
+    hx, hy, top = 0.057, 0.057, LID_HINGE[2]
+    floor = 0.003  # slot floor, m
     xh = LID_HINGE[0]
     slot_hy = LID_HALF_WIDTH + 0.002
     _box(house, "lid_housing_floor", (-hx, -hy, 0), (hx, hy, floor), grey)
     _box(house, "lid_housing_rear", (xh, -hy, floor), (hx, hy, top), grey)
-    _box(house, "lid_housing_front", (-hx, -hy, floor), (-0.045, hy, top), grey)
-    _box(house, "lid_housing_left", (-0.045, slot_hy, floor), (xh, hy, top), grey)
-    _box(house, "lid_housing_right", (-0.045, -hy, floor), (xh, -slot_hy, top), grey)
+    _box(house, "lid_housing_front", (-hx, -hy, floor), (-0.047, hy, top), grey)
+    _box(house, "lid_housing_left", (-0.047, slot_hy, floor), (xh, hy, top), grey)
+    _box(house, "lid_housing_right", (-0.047, -hy, floor), (xh, -slot_hy, top), grey)
 
     lid = house.add_body(name="lid", pos=list(LID_HINGE))
     # axis -y: a positive angle lifts the lid plate (+x side) and lowers the tail
     j = lid.add_joint(name="lid_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0],
                       range=[0.0, LID_MAX_ANGLE], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
-    j.damping = [0.003, 0.0, 0.0]  # N·m·s/rad: the hinge's grease, keeps the detent from ringing
+    # N·m·s/rad: ≈0.6 of critical for the detent, so a suddenly applied torque below
+    # LATCH_TORQUE does not overshoot past LATCH_ANGLE and pop the latch
+    j.damping = [0.06, 0.0, 0.0]
+    j.solref_limit = [0.005, 1.0]  # a firm stop at 0 (closed) and LID_MAX_ANGLE
     j.stiffness = [0.02, 0.0, 0.0]  # N·m/rad: weak return spring of the lid
     j.armature = 5e-5  # kg·m², keeps the stiff detent well inside 1 ms stability
     blue = (0.2, 0.35, 0.65, 1)
@@ -323,12 +336,14 @@ LID = Fixture("lid", f"hinged lid with a {LATCH_TORQUE} N·m latch, levered open
 # ---------------------------------------------------------------------------------------------
 # screw for a push-to-start screwdriver (A.3 §III-B)
 #
-# The screw is an M8x25 (A.3) with its real coarse pitch 1.25 mm: 20 turns rise it 25 mm. A
-# hinge (turn) and a slide (rise) are tied by a joint equality, rise = pitch/2π · angle. A
-# position servo holds the angle, so the thread is self-locking: axial pushes cannot turn it
-# (its 1 N·m/rad stiffness seen through the thread is ≈ 2.5e7 N/m axially). While the
-# screwdriver's bit pushes the head along the screw axis with more than TRIGGER_FORCE, the
-# servo target advances at DRIVER_SPEED (the driver turning); below RELEASE_FORCE it stops.
+# The screw is an M8x25 (A.3) with its real coarse pitch 1.25 mm: 20 turns rise it 25 mm. It
+# has a hinge (turn) and a slide (rise), each held by a position servo on one commanded angle
+# θ: turn = θ, rise = pitch/2π · θ. The thread is self-locking: an axial push only meets the
+# slide servo's SCREW_AXIAL_STIFFNESS (50 µm at 20 N). While the screwdriver's bit pushes the
+# head along the screw axis with more than TRIGGER_FORCE, θ advances at DRIVER_SPEED (the
+# driver turning); below RELEASE_FORCE it stops. Why not a joint equality rise = c·turn:
+# MuJoCo sizes that constraint's softness with the sum of both joints' inverse weights, not
+# c², so the light hinge made it a 500 N/m spring (40 mm of sink at 20 N, measured).
 
 SCREW_ORIGIN = (0.42, -0.33, 0.0)  # block centre at table level, m
 SCREW_BLOCK_TOP = 0.030  # m, aluminium block the screw is threaded into
@@ -337,21 +352,31 @@ SCREW_TRAVEL = 0.025  # m, fully unscrewed
 SCREW_HEAD = (0.0065, 0.008)  # m, head radius and height (M8 socket head Ø13)
 TRIGGER_FORCE = 10.0  # N axial push that starts the driver
 RELEASE_FORCE = 8.0  # N: below this it stops (hysteresis, as a clutch has; no chatter at 10 N)
+SCREW_AXIAL_ARMATURE = 2.0  # kg, see _screw
+SCREW_AXIAL_STIFFNESS = 4.0e5  # N/m, the thread's axial hold (slide servo gain)
 DRIVER_SPEED = 2 * math.pi * 10.0  # rad/s (600 rpm): 12.5 mm/s rise, 2 s for the full 25 mm
+DRIVER_SPINUP = 0.1  # s from standstill to DRIVER_SPEED (and back), as a small motor does
 
 
 def _screw(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
     block = spec.worldbody.add_body(name="screw_block", pos=list(pos))
     _box(block, "screw_block", (-0.03, -0.03, 0), (0.03, 0.03, SCREW_BLOCK_TOP), (0.7, 0.72, 0.75, 1))
     screw = block.add_body(name="screw", pos=[0, 0, SCREW_BLOCK_TOP])
-    screw.add_joint(name="screw_rise", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
-                    range=[0.0, SCREW_TRAVEL], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+    rise = screw.add_joint(name="screw_rise", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1],
+                           range=[0.0, SCREW_TRAVEL], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+    # 2 kg of axial armature lets the stiff thread servo run stably at 1 ms (ω·dt ≈ 0.45)
+    rise.armature = SCREW_AXIAL_ARMATURE
     turn = screw.add_joint(name="screw_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
     turn.armature = 1e-4  # kg·m²: the light screw's servo needs some inertia at 1 ms
     r, h = SCREW_HEAD
     head = screw.add_geom(name="screw_head", type=_CYL, size=[r, h / 2, 0], pos=[0, 0, h / 2],
                           rgba=[0.25, 0.25, 0.28, 1], group=GROUP_FIXTURE, mass=0.008)
     _material(head, contact.DEFAULT, contact.FIXTURE_FRICTION)
+    # A real bit turns with the screw; ours is welded to the tool, so the head spins under it.
+    # With friction that spin made the bit bounce (contact lost on 44 % of ticks at 20 N,
+    # measured); the head wins the contact (priority) and makes it frictionless (condim 1).
+    head.priority = 1
+    head.condim = 1
     # a slot across the head top, so the turning is visible to the eye (visual only)
     slot = screw.add_geom(name="screw_mark", type=_BOX, size=[r * 0.9, 0.0008, 0.0003],
                           pos=[0, 0, h + 0.0003], rgba=[0.9, 0.6, 0.1, 1], group=GROUP_FIXTURE,
@@ -361,12 +386,12 @@ def _screw(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
                            rgba=[0.6, 0.6, 0.6, 1], group=GROUP_FIXTURE, contype=0, conaffinity=0,
                            mass=0.004)
     del shank
-    eq = spec.add_equality(name="screw_thread", type=mujoco.mjtEq.mjEQ_JOINT, name1="screw_rise",
-                           name2="screw_turn", objtype=mujoco.mjtObj.mjOBJ_JOINT)
-    eq.data = [0.0, SCREW_PITCH / (2 * math.pi), 0, 0, 0] + [0.0] * 7  # polycoef, then unused
-    eq.solref = [0.002, 1.0]
-    act = spec.add_actuator(name="screw_driver", target="screw_turn", trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    act.set_to_position(kp=1.0, kv=0.03)
+    # The thread as two servos on one commanded angle (see the section comment for why not a
+    # joint equality): the hinge follows the angle, the slide follows pitch/2π times it.
+    turn_act = spec.add_actuator(name="screw_driver", target="screw_turn", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    turn_act.set_to_position(kp=1.0, kv=0.03)  # N·m/rad, N·m·s/rad: visual turning, light load
+    lift = spec.add_actuator(name="screw_thread", target="screw_rise", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    lift.set_to_position(kp=SCREW_AXIAL_STIFFNESS, kv=1500.0)  # N/m, N·s/m: ≈0.8 of critical
     spec.add_exclude(bodyname1="screw_block", bodyname2="screw")  # the thread is the equality
 
 
@@ -383,11 +408,13 @@ class _ScrewRuntime(FixtureRuntime):
         self._rise = int(m.joint("screw_rise").qposadr[0])
         self._turn = int(m.joint("screw_turn").qposadr[0])
         self._act = m.actuator("screw_driver").id
+        self._lift = m.actuator("screw_thread").id
         self._head = m.geom("screw_head").id
         bit = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "driver_bit")
         self._bit = bit  # -1 when the scene has no screwdriver: then it never triggers
         self._dt = float(m.opt.timestep)
         self._target = None
+        self._speed = 0.0  # rad/s, the driver's current speed
         self._t_last = -1.0
         self.triggered = False
         self._f6 = np.zeros(6)
@@ -410,19 +437,25 @@ class _ScrewRuntime(FixtureRuntime):
         if self._target is None or d.time <= self._t_last:  # first tick or the data was reset
             self._target = float(d.qpos[self._turn])
             self.triggered = False
+            self._speed = 0.0
         self._t_last = float(d.time)
         f = self.push_force(d)
         self.triggered = f > (RELEASE_FORCE if self.triggered else TRIGGER_FORCE)
         full = 2 * math.pi * SCREW_TRAVEL / SCREW_PITCH
-        if self.triggered:
-            self._target = min(self._target + DRIVER_SPEED * self._dt, full)
+        # the motor spins up and down over DRIVER_SPINUP instead of jumping to speed: a speed
+        # step would kick the pushing tool off the head and make the trigger chatter
+        dv = DRIVER_SPEED * self._dt / DRIVER_SPINUP
+        self._speed = min(self._speed + dv, DRIVER_SPEED) if self.triggered else max(self._speed - dv, 0.0)
+        self._target = min(self._target + self._speed * self._dt, full)
         d.ctrl[self._act] = self._target
+        d.ctrl[self._lift] = self._target * SCREW_PITCH / (2 * math.pi)
 
     def state(self, d):
         return {"screw_rise": float(d.qpos[self._rise]),
                 "screw_turns": float(d.qpos[self._turn]) / (2 * math.pi),
                 "screw_push": self.push_force(d),
-                "screw_triggered": float(self.triggered)}
+                "screw_triggered": float(self.triggered),
+                "screw_speed": self._speed / (2 * math.pi)}  # turns/s
 
 
 SCREW = Fixture("screw", f"M8x25 screw, {SCREW_PITCH * 1e3} mm pitch, rises {SCREW_TRAVEL * 1e3:.0f} mm "
