@@ -21,29 +21,33 @@ class InstabilityGuard:
         self.cfg = cfg
         self._vmax = VELOCITY_LIMITS * cfg.velocity_factor
         self._sat_ticks = 0
+        self._tau_sat = TORQUE_LIMITS - 1e-9
+        self._max_speed_sq = cfg.max_tcp_speed ** 2
 
     def reset(self):
         self._sat_ticks = 0
 
     def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> str | None:
-        """Reason to stop for a non-finite or exploding state, else None."""
+        """Reason to stop for a non-finite or exploding state, else None.
+
+        One comparison covers both cases on the fast path (NaN compares False)."""
+        v = qvel[:7]
+        if (np.abs(v) <= self._vmax).all() and np.isfinite(qpos[:7]).all():
+            return None
         if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
             return "non-finite simulator state (NaN/inf in qpos or qvel)"
-        over = np.abs(qvel[:7]) > self._vmax
-        if over.any():
-            j = int(np.argmax(over))
-            return (f"joint {j + 1} velocity {qvel[j]:.2f} rad/s exceeds "
-                    f"{self._vmax[j]:.2f} rad/s ({self.cfg.velocity_factor}× the limit)")
-        return None
+        j = int(np.argmax(np.abs(v) > self._vmax))
+        return (f"joint {j + 1} velocity {v[j]:.2f} rad/s exceeds "
+                f"{self._vmax[j]:.2f} rad/s ({self.cfg.velocity_factor}× the limit)")
 
     def check_command(self, tau: np.ndarray, dt: float, v_tcp: np.ndarray) -> str | None:
-        if (np.abs(tau) >= TORQUE_LIMITS - 1e-9).any():
+        if (np.abs(tau) >= self._tau_sat).any():
             self._sat_ticks += 1
             if self._sat_ticks * dt >= self.cfg.saturation_time:
                 return f"joint torques saturated for {self.cfg.saturation_time:.2f} s"
         else:
             self._sat_ticks = 0
-        speed = float(np.linalg.norm(v_tcp[:3]))
-        if speed > self.cfg.max_tcp_speed:
-            return f"TCP speed {speed:.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
+        v = v_tcp[:3]
+        if v @ v > self._max_speed_sq:
+            return f"TCP speed {float(np.sqrt(v @ v)):.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
         return None

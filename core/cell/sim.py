@@ -27,6 +27,7 @@ from models.fixtures import FIXTURES
 from models.workcell import FT_SITE, SceneConfig, build_workcell
 
 _PERF = time.perf_counter
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 BRAKE_DAMPING = 300.0  # Nms/rad per joint while the robot is stopped
 
 
@@ -93,6 +94,7 @@ class Simulator:
         self._camera = RayCamera(m, self.options.camera)
         self._guard = InstabilityGuard(self.options.guard)
         self._pushes: list[_Push] = []
+        self._badqacc = 0
         mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
         mujoco.mj_forward(m, self.data)
         self.fault: Fault | None = None
@@ -226,6 +228,10 @@ class Simulator:
         mujoco.mj_step(m, d)
         t3 = _PERF()
         reason = self._guard.check_state(d.qpos, d.qvel)
+        if reason is None and d.warning[_BADQACC].number != self._badqacc:
+            # MuJoCo found the accelerations unstable and silently reset the state itself
+            self._badqacc = d.warning[_BADQACC].number
+            reason = "simulator instability: MuJoCo reset the state after a bad acceleration"
         if reason is None and self.fault is None:
             reason = self._guard.check_command(tau, self.dt, obs.dyn.v_tcp)
         if reason is not None and self.fault is None:
