@@ -78,15 +78,14 @@ class ContactStateEstimator:
     The first ``update`` records x_z0. Searching → Stuck when the filtered depth exceeds x_z0 by
     ``search_eps``; Stuck → Unstuck when its z-score exceeds 3; Unstuck → Aligned at a local maximum
     of filtered F_res, setting v_ref = α·v; Unstuck/Aligned → Stuck when the filtered speed drops
-    below v_ref (on entering Unstuck v_ref = α·v as well). ``events`` lists (t, state) transitions.
+    below v_ref (v_ref = 0 on entering Unstuck: before an alignment only moving back counts). ``events`` lists (t, state) transitions.
     """
 
     def __init__(self, config: ContactStateConfig | None = None):
         c = config or ContactStateConfig()
         self.config = c
-        self._f_depth = BlackmanFilter(c.window_n)
-        self._f_speed = BlackmanFilter(c.window_n)
-        self._f_res = BlackmanFilter(c.window_n)
+        self._filter = BlackmanFilter(c.window_n, channels=3)  # depth, speed, F_res
+        self._sample = np.zeros(3)
         self._z = MovingZScore(max(2, int(round(c.zscore_window / c.dt))), c.position_noise)
         self._peak = PeakDetector(c.peak_half_window, c.peak_prominence)
         self.state = ContactState.SEARCHING
@@ -103,13 +102,13 @@ class ContactStateEstimator:
 
     def update(self, t: float, depth: float, speed: float, f_res: float) -> ContactState:
         c = self.config
-        x = self._f_depth.update(depth)  # eq. 6
-        v = self._f_speed.update(speed)
-        f = self._f_res.update(f_res)
-        self.filtered = (x, v, f)
+        smp = self._sample
+        smp[0], smp[1], smp[2] = depth, speed, f_res
+        x, v, f = self.filtered = tuple(self._filter.update(smp).tolist())  # eq. 6
         if self.depth0 is None:
             self.depth0 = depth
-        peak = self._peak.update(f)
+        # maxima only count after the peg came loose, so the detector runs in Unstuck only
+        peak = self._peak.update(f) if self.state == ContactState.UNSTUCK else False
         if self.state == ContactState.SEARCHING:
             if x - self.depth0 > c.search_eps:
                 self._set(t, ContactState.STUCK)  # searching success
@@ -118,8 +117,8 @@ class ContactStateEstimator:
             self.zscore = self._z.score(x)  # eq. 7
             if self.state == ContactState.STUCK and self.zscore > c.z_threshold:
                 self._set(t, ContactState.UNSTUCK)
-                self.v_ref = c.alpha * v
-                self._peak.reset()  # only maxima after the peg came loose count
+                self.v_ref = 0.0  # until aligned: stuck again only if the peg moves back
+                self._peak.reset()
             elif self.state == ContactState.UNSTUCK and peak:
                 self._set(t, ContactState.ALIGNED)
                 self.v_ref = c.alpha * v

@@ -22,18 +22,20 @@ class BlackmanFilter:
     gives that constant from the first sample on. The output lags the input by about N/2 samples.
     """
 
-    def __init__(self, n: int = 50):
+    def __init__(self, n: int = 50, channels: int = 0):
         if n < 2:
             raise ValueError(f"Blackman window length must be ≥ 2, got {n}")
         self.w = blackman_window(n)
         self._w_rev = self.w[::-1].copy()  # oldest sample first, newest last
         self._cum = np.cumsum(self.w)  # Σ of the first k weights, for the truncated start
-        # each sample is written twice, at i and i+n, so the last n are one contiguous slice
-        self._buf = np.zeros(2 * n)
+        # each sample is written twice, at i and i+n, so the last n are one contiguous slice;
+        # channels = 0: scalar samples, else vectors of that many channels filtered at once
+        self._buf = np.zeros((2 * n, channels) if channels else 2 * n)
         self._i = 0  # next write position in [0, n)
         self._count = 0
 
-    def update(self, x: float) -> float:
+    def update(self, x):
+        """Feed one sample (float, or (channels,) array); returns the filtered sample."""
         n = len(self.w)
         i = self._i
         self._buf[i] = x
@@ -42,8 +44,10 @@ class BlackmanFilter:
         if self._count < n:
             self._count += 1
             k = self._count  # newest k samples end at buf[i+n] inclusive
-            return float(self._buf[i + n + 1 - k:i + n + 1] @ self._w_rev[n - k:] / self._cum[k - 1])
-        return float(self._buf[i + 1:i + n + 1] @ self._w_rev)
+            y = self._w_rev[n - k:] @ self._buf[i + n + 1 - k:i + n + 1] / self._cum[k - 1]
+        else:
+            y = self._w_rev @ self._buf[i + 1:i + n + 1]
+        return y if self._buf.ndim == 2 else float(y)
 
 
 class MovingZScore:

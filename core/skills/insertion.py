@@ -1,0 +1,205 @@
+"""Peg-in-hole insertion (A.1 §II-B, Fig. 2) for objects A–D, as a behavior tree or the FSM baseline.
+
+BT (Fig. 2 lower), depth 5, ticked every 1 ms:
+
+    Insertion (Sequence, memory) ─ Approach ─ Contact ─ Repeat ─ Loop (Sequence, reactive)
+                                                                  ├ Fallback (reactive) ─ Aligned? ─ Wiggle
+                                                                  └ Push
+
+FSM baseline (Fig. 2 upper, [8]): Approach → Contact → Wiggle until inserted (a fixed sequence; the
+contact state estimator still runs, for the plots, but decides nothing).
+
+Task frame: the hole entry ``p_hole`` (centre of the hole on the board top, base frame) with the
+insertion axis ``axis_in`` (unit, base, pointing into the hole); depth = (p_tcp − p_hole)·axis_in,
+m. The skill aims at the *nominal* hole pose (models.fixtures.hole_pose without offset): it does
+not know about injected fixture offsets.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from core.estimation.contact_state import ContactState, ContactStateEstimator
+from core.estimation.filters import BlackmanFilter
+from core.observation import Observation
+from core.skills.impedance import CartesianCommand, ImpedanceController
+from core.skills.insertion_params import DEPTH_GOAL, InsertionParams
+from core.skills.primitives import Approach, Contact
+from core.skills.program import SkillProgram
+from models.fixtures import hole_pose
+from models.parts import OBJECTS
+
+
+def wiggle_wrench_ee(p: InsertionParams, t: float) -> np.ndarray:
+    """F_ff in the EE frame at time t s (A.1 eq. 3): [N, N, N, Nm, Nm, Nm]; z is the constant a_z."""
+    s = np.sin
+    tp = 2 * np.pi * t
+    return np.array([p.a_x * s(tp * p.f_x + p.phi_x), p.a_y * s(tp * p.f_y + p.phi_y), p.a_z,
+                     p.a_rx * s(tp * p.f_rx + p.phi_rx), p.a_ry * s(tp * p.f_ry + p.phi_ry),
+                     p.a_rz * s(tp * p.f_rz + p.phi_rz)])
+
+
+class Aligned(py_trees.behaviour.Behaviour):
+    """Condition: the contact state estimator says Aligned."""
+
+    def __init__(self, ctx, name: str = "Aligned?"):
+        super().__init__(name)
+        self.ctx = ctx
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.ctx.estimator.state == ContactState.ALIGNED else Status.FAILURE
+
+
+class Wiggle(py_trees.behaviour.Behaviour):
+    """Lissajous feed-forward wrench (eq. 3) on the insertion impedance; SUCCESS once inserted."""
+
+    def __init__(self, ctx, name: str = "Wiggle"):
+        super().__init__(name)
+        self.ctx = ctx
+
+    def update(self) -> Status:
+        c = self.ctx
+        c.F_ff_ee = wiggle_wrench_ee(c.params, c.t - c.t_contact)
+        c.insertion_command()
+        return Status.SUCCESS if c.inserted() else Status.RUNNING
+
+
+class Push(py_trees.behaviour.Behaviour):
+    """Keep the last feed-forward wrench (A.1 §II-B) and push on; SUCCESS once inserted."""
+
+    def __init__(self, ctx, name: str = "Push"):
+        super().__init__(name)
+        self.ctx = ctx
+
+    def update(self) -> Status:
+        self.ctx.insertion_command()
+        return Status.SUCCESS if self.ctx.inserted() else Status.RUNNING
+
+
+def build_bt(ctx) -> py_trees.behaviour.Behaviour:
+    fallback = py_trees.composites.Selector("Fallback", memory=False, children=[Aligned(ctx), Wiggle(ctx)])
+    loop = py_trees.composites.Sequence("Loop", memory=False, children=[fallback, Push(ctx)])
+    repeat = py_trees.decorators.Repeat("Repeat", child=loop, num_success=1)
+    return py_trees.composites.Sequence("Insertion", memory=True,
+                                        children=[Approach(ctx), Contact(ctx), repeat])
+
+
+def build_fsm(ctx) -> py_trees.behaviour.Behaviour:
+    return py_trees.composites.Sequence("InsertionFSM", memory=True,
+                                        children=[Approach(ctx), Contact(ctx), Wiggle(ctx)])
+
+
+class InsertionSkill(SkillProgram):
+    """The insertion program; also the context its behaviours read and write."""
+
+    name = "insertion"
+    trace_columns = ("t", "depth", "speed", "F_r", "F_ext", "F_res", "depth_f", "speed_f", "F_res_f",
+                     "state", "fx", "fy", "fz", "mx", "my", "mz", "Frx", "Fry", "Frz")
+
+    def __init__(self, params: InsertionParams, record: bool = False):
+        self.params = p = params
+        obj = OBJECTS[p.object]
+        self.p_hole, R_hole = hole_pose(p.object)  # nominal: the skill does not know faults
+        self.axis_in = R_hole[:, 2].copy()  # tool z points down the hole
+        self.depth_goal = p.depth_goal if p.depth_goal is not None else DEPTH_GOAL[p.object]
+        self.p_goal = self.p_hole + self.depth_goal * self.axis_in
+        self.approach_pose = (self.p_hole - p.h_above * self.axis_in, R_hole)
+        self.K_approach = np.array([p.K_approach] * 3 + [p.K_r_approach] * 3)
+        self.K_insert = np.array([p.K_xyz] * 3 + [p.K_r] * 3)
+        self.v_approach, self.v_contact, self.f_contact = p.v_approach, p.v_contact, p.f_contact
+        self.h_above = p.h_above
+        self.eps_in = 1e-3  # m past the entry that counts as contact already made
+        self.contact_max_depth = 0.01  # m below the entry without any contact: the hole is not there
+        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=R_hole.copy(), K=self.K_approach)
+        self.ctrl = ImpedanceController()
+        self.estimator = ContactStateEstimator()
+        self.t_contact: float | None = None
+        self.depth_d = 0.0  # target depth while inserting, m
+        self.F_ff_ee = np.zeros(6)
+        self.tree_failure: str | None = None
+        self._f_axial = 0.0
+        self._depth = self._speed = 0.0
+        self._f_axial_filter = BlackmanFilter(50)
+        self._f_axial_f = 0.0
+        root = build_fsm(self) if p.method == "fsm" else build_bt(self)
+        super().__init__(root, p.t_max, p.force_limit if p.force_limit is not None else obj.force_limit,
+                         record=record)
+        self.name = "insertion_fsm" if p.method == "fsm" else "insertion"
+
+    # ---- signals in the task frame ------------------------------------------------------------
+    def depth(self) -> float:
+        """TCP depth past the hole entry, m (computed once per tick in ``before_tree``)."""
+        return self._depth
+
+    def inserted(self) -> bool:
+        return self._depth >= self.depth_goal
+
+    def on_contact(self) -> None:
+        self.t_contact = self.t
+        self.depth_d = self.depth()
+        self.estimator = ContactStateEstimator()  # x_z0 recorded at the first update
+
+    def insertion_command(self) -> None:
+        """x_d on the hole axis; its depth descends at v_push, at most e_push_max ahead of the TCP
+        and never past the goal; stiffness K_xyz, K_r (Table I); F_ff = ctx.F_ff_ee rotated to base."""
+        p, c = self.params, self.cmd
+        d = self.depth()
+        self.depth_d = min(self.depth_d + p.v_push * 1e-3, d + p.e_push_max, self.depth_goal + 0.002)
+        c.p_d = self.p_hole + self.depth_d * self.axis_in
+        c.R_d = self.approach_pose[1]
+        c.K = self.K_insert
+        c.v_d = np.zeros(6)
+        R = self.obs.dyn.R_tcp
+        c.F_ff = np.concatenate((R @ self.F_ff_ee[:3], R @ self.F_ff_ee[3:]))
+
+    # ---- SkillProgram hooks -------------------------------------------------------------------
+    def before_tree(self, obs: Observation) -> None:
+        self._depth = float((obs.dyn.p_tcp - self.p_hole) @ self.axis_in)
+        self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
+        self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
+        self._f_axial_f = self._f_axial_filter.update(self._f_axial)  # eq. 6
+        if self.t_contact is not None:
+            F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object
+            self.estimator.update(self.t, self._depth, self._speed, F_r - self._f_axial)  # eq. 9
+
+    def guard(self, obs: Observation) -> str | None:
+        if (self.t_contact is not None or self.root.children[1].status == Status.RUNNING) and \
+                self.estimator.state == ContactState.SEARCHING and self._f_axial_f > self.params.f_search_stop:
+            return "search_force_limit"  # A.4 §3.2: searching failed, stop at 10 N in z
+        return None
+
+    def control(self, obs: Observation) -> np.ndarray:
+        if self._status != "running":  # hold where it ended, no push
+            self.cmd.F_ff = np.zeros(6)
+            self.cmd.v_d = np.zeros(6)
+            if self.t_exe == self.t:
+                self.cmd.p_d, self.cmd.R_d = obs.dyn.p_tcp.copy(), obs.dyn.R_tcp.copy()
+        return self.ctrl.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+
+    def distance_to_goal(self, obs: Observation) -> float:
+        e = obs.dyn.p_tcp - self.p_goal
+        return math.sqrt(float(e @ e))
+
+    def live(self) -> dict[str, float | str]:
+        e = self.estimator
+        return {"contact_state": e.state.value, "zscore": e.zscore, "depth": self.depth(),
+                "f_axial": self._f_axial}
+
+    def trace_row(self, obs: Observation) -> tuple[float, ...]:
+        e = self.estimator
+        F_r = float(self.ctrl.wrench[:3] @ self.axis_in)
+        state = list(ContactState).index(e.state) if self.t_contact is not None else -1
+        return (obs.t, self._depth, self._speed, F_r, self._f_axial,
+                F_r - self._f_axial, *e.filtered, state, *obs.wrench_ext, *self.ctrl.wrench[:3])
+
+    def result(self) -> dict:
+        r = super().result()
+        r.update(object=self.params.object, method=self.params.method, depth=self.depth(),
+                 depth_goal=self.depth_goal,
+                 events=[(t + 0.0, s.value) for t, s in self.estimator.events],
+                 t_contact=self.t_contact)
+        return r

@@ -1,0 +1,53 @@
+"""Parameters of the insertion skill. Defaults: A.1 Table I (the wiggle and the insertion
+stiffness), A.4 §3.2 (the 10 N stop while searching), models/parts.py (per-object force limits).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: Depth at which an insertion counts as done, m below the board top, per object: A/B/C bottom
+#: out at the 45 mm hole floor, D's key bow stops it after 25 mm (models/fixtures.py).
+DEPTH_GOAL = {"A": 0.040, "B": 0.040, "C": 0.040, "D": 0.022}
+
+
+class InsertionParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    object: Literal["A", "B", "C", "D"] = Field("A", description="insertion object of A.1 Fig. 1")
+    method: Literal["bt", "fsm"] = Field(
+        "bt", description="bt: the behavior tree of A.1 Fig. 2 (lower); fsm: the baseline of Fig. 2 (upper)")
+    # --- A.1 Table I --------------------------------------------------------------------------
+    K_xyz: float = Field(523.907, ge=10.0, le=5000.0, description="translational stiffness while inserting, N/m")
+    K_r: float = Field(24.984, ge=1.0, le=300.0, description="rotational stiffness while inserting, Nm/rad")
+    a_x: float = Field(1.792, ge=0.0, le=20.0, description="wiggle force amplitude along EE x, N (eq. 3)")
+    a_y: float = Field(2.360, ge=0.0, le=20.0, description="wiggle force amplitude along EE y, N (eq. 3)")
+    a_z: float = Field(4.931, ge=0.0, le=30.0, description="constant push along EE z (into the hole), N")
+    a_rx: float = Field(0.766, ge=0.0, le=5.0, description="wiggle torque amplitude about EE x, Nm (eq. 3)")
+    a_ry: float = Field(0.906, ge=0.0, le=5.0, description="wiggle torque amplitude about EE y, Nm (eq. 3)")
+    a_rz: float = Field(3.228, ge=0.0, le=5.0, description="wiggle torque amplitude about EE z, Nm (eq. 3)")
+    phi_x: float = Field(-0.078, ge=-3.1416, le=3.1416, description="wiggle phase along x, rad")
+    phi_y: float = Field(0.776, ge=-3.1416, le=3.1416, description="wiggle phase along y, rad")
+    phi_rx: float = Field(-1.562, ge=-3.1416, le=3.1416, description="wiggle phase about x, rad")
+    phi_ry: float = Field(0.610, ge=-3.1416, le=3.1416, description="wiggle phase about y, rad")
+    phi_rz: float = Field(-0.119, ge=-3.1416, le=3.1416, description="wiggle phase about z, rad")
+    f_x: float = Field(2.179, ge=0.0, le=10.0, description="wiggle frequency along x, Hz")
+    f_y: float = Field(1.561, ge=0.0, le=10.0, description="wiggle frequency along y, Hz")
+    f_rx: float = Field(0.718, ge=0.0, le=10.0, description="wiggle frequency about x, Hz")
+    f_ry: float = Field(0.720, ge=0.0, le=10.0, description="wiggle frequency about y, Hz")
+    f_rz: float = Field(0.143, ge=0.0, le=10.0, description="wiggle frequency about z, Hz")
+    # --- pre-insertion and task ----------------------------------------------------------------
+    K_approach: float = Field(1500.0, ge=100.0, le=5000.0, description="translational stiffness of Approach/Contact, N/m")
+    K_r_approach: float = Field(100.0, ge=5.0, le=300.0, description="rotational stiffness of Approach/Contact, Nm/rad")
+    v_approach: float = Field(0.15, ge=0.01, le=0.5, description="mean TCP speed of Approach, m/s")
+    h_above: float = Field(0.005, ge=0.001, le=0.1, description="Approach ends this far above the hole entry, m")
+    v_contact: float = Field(0.01, ge=0.001, le=0.05, description="descent speed of Contact, m/s")
+    f_contact: float = Field(2.0, ge=0.2, le=10.0, description="axial force that ends Contact, N")
+    v_push: float = Field(0.02, ge=0.001, le=0.1, description="rate of the target's descent while inserting, m/s")
+    e_push_max: float = Field(0.015, ge=0.0, le=0.05, description="largest lead of the target below the TCP, m (bounds the axial spring force to K_xyz·e)")
+    f_search_stop: float = Field(10.0, ge=1.0, le=100.0, description="axial force that stops the skill while still searching for the hole, N (A.4 §3.2)")
+    force_limit: float | None = Field(None, ge=1.0, le=200.0, description="contact force limit, N; default: the object's (models/parts.py)")
+    depth_goal: float | None = Field(None, ge=0.001, le=0.045, description="insertion depth that counts as done, m below the hole entry; default per object")
+    t_max: float = Field(30.0, ge=0.5, le=120.0, description="timeout, s")

@@ -1,0 +1,199 @@
+"""A skill as a :class:`core.control.base.Program`: a py_trees tree ticked once per 1 ms tick,
+plus the guards every skill shares (timeout, force limit, instability) and its result record.
+
+Behaviours never compute torques: they write the context's command, and the skill's
+``control`` turns that into joint torques after the tree has been ticked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from core.estimation.filters import BlackmanFilter
+from core.observation import Observation
+
+
+@dataclass
+class Metrics:
+    """Accumulated over a run. Forces N (norm of the environment's force on the tool), energy J."""
+
+    max_force: float = 0.0  # raw F/T, includes 1-tick impact spikes of the stiff contacts
+    max_force_filtered: float = 0.0  # after the eq. 6 Blackman filter: what the limit checks
+    energy: float = 0.0  # ∫ |(τ − c − g)ᵀ q̇| dt: mechanical work of the controller, J
+    d_sum: float = 0.0
+    n: int = 0
+    d_last: float = float("nan")
+
+
+@dataclass
+class Trace:
+    """Per-tick samples for plots, one list per column; filled only when recording."""
+
+    columns: tuple[str, ...]
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+
+    def array(self) -> np.ndarray:
+        return np.array(self.rows, dtype=float).reshape(-1, len(self.columns))
+
+
+class SkillProgram:
+    """Base of every skill. Subclasses set ``root`` and implement ``control`` (torque from the
+    context's command), ``distance_to_goal`` (m) and optionally ``before_tree`` / ``guard`` /
+    ``live`` / ``trace_row`` / ``tanks``.
+
+    ``t_max`` s is the timeout; ``force_limit`` N the largest admissible contact force, checked
+    on the force norm after the A.1 eq. 6 Blackman filter (N = 50, 1 ms samples): the stiff
+    tight-fit contacts (models/contact.py) turn every touch at a few mm/s into a one-tick spike
+    of m·v/dt, tens of N, that a real F/T sensor's bandwidth would not show; ``v_limit`` m/s the
+    TCP speed above which the run counts as unstable.
+    """
+
+    name = "skill"
+    trace_columns: tuple[str, ...] = ()
+
+    def __init__(self, root: py_trees.behaviour.Behaviour, t_max: float, force_limit: float,
+                 v_limit: float = 0.5, record: bool = False):
+        self.root = root
+        self.t_max = t_max
+        self.force_limit = force_limit
+        self.v_limit = v_limit
+        self.metrics = Metrics()
+        self._f_filter = BlackmanFilter(50)
+        self.f_filtered = 0.0
+        self.trace = Trace(self.trace_columns) if record else None
+        self._status = "running"
+        self.failure_reason: str | None = None
+        self.t0 = 0.0
+        self.t = 0.0  # s since start
+        self.t_exe: float | None = None
+        self.obs: Observation | None = None
+        self._paths: dict[int, str] = {}
+        self._tip = "-"
+
+    # ---- hooks --------------------------------------------------------------------------------
+    def before_tree(self, obs: Observation) -> None:
+        """Update estimators before the tree reads them."""
+
+    def guard(self, obs: Observation) -> str | None:
+        """A skill-specific failure reason, or None."""
+        return None
+
+    def control(self, obs: Observation) -> np.ndarray:
+        raise NotImplementedError
+
+    def distance_to_goal(self, obs: Observation) -> float:
+        raise NotImplementedError
+
+    def live(self) -> dict[str, float | str]:
+        return {}
+
+    def tanks(self) -> dict[str, float]:
+        return {}
+
+    def trace_row(self, obs: Observation) -> tuple[float, ...]:
+        return ()
+
+    # ---- Program protocol ---------------------------------------------------------------------
+    def start(self, obs: Observation) -> None:
+        self.obs = obs
+        self.t0 = obs.t
+        self.root.setup_with_descendants()
+
+    def _finish(self, status: str, reason: str | None) -> None:
+        self._status = status
+        self.failure_reason = reason
+        self.t_exe = self.t
+        if self.root.status == Status.RUNNING:
+            self.root.stop(Status.INVALID)
+
+    def _check(self, obs: Observation) -> str | None:
+        w = obs.wrench_ext[:3]
+        f = math.sqrt(float(w @ w))
+        ff = self.f_filtered = self._f_filter.update(f)
+        m = self.metrics
+        if f > m.max_force:
+            m.max_force = f
+        if ff > m.max_force_filtered:
+            m.max_force_filtered = ff
+        if self.t > self.t_max:
+            return "timeout"
+        if ff > self.force_limit:
+            return "force_limit"
+        v = obs.dyn.v_tcp[:3]
+        sp = float(v @ v)
+        if not sp <= self.v_limit * self.v_limit:  # also catches NaN
+            return "instability"
+        return self.guard(obs)
+
+    def tick(self, obs: Observation) -> np.ndarray:
+        self.obs = obs
+        self.t = obs.t - self.t0
+        if self._status == "running":
+            self.before_tree(obs)
+            self.root.tick_once()
+            if self.root.status == Status.SUCCESS:
+                self._finish("succeeded", None)
+            elif self.root.status == Status.FAILURE:
+                self._finish("failed", getattr(self, "tree_failure", None) or "tree_failure")
+            else:
+                reason = self._check(obs)
+                if reason is not None:
+                    self._finish("failed", reason)
+            tip = self.root.tip()
+            self._tip = self._path(tip) if tip is not None else "-"
+        tau = self.control(obs)
+        if self._status == "running":
+            m = self.metrics
+            m.energy += abs(float((tau - obs.dyn.nle) @ obs.dq)) * 1e-3
+            d = self.distance_to_goal(obs)
+            m.d_sum += d
+            m.n += 1
+            m.d_last = d
+            if self.trace is not None:
+                self.trace.rows.append(self.trace_row(obs))
+        return tau
+
+    def _path(self, node: py_trees.behaviour.Behaviour) -> str:
+        key = id(node)
+        p = self._paths.get(key)
+        if p is None:
+            names = []
+            while node is not None:
+                names.append(node.name)
+                node = node.parent
+            p = self._paths[key] = "/".join(reversed(names))
+        return p
+
+    def status(self) -> str:
+        return self._status
+
+    def info(self) -> dict[str, float | str]:
+        out: dict[str, float | str] = {"bt_node": self._tip, "skill_t": self.t}
+        out.update(self.live())
+        for k, v in self.tanks().items():
+            out[k] = v
+        return out
+
+    def result(self) -> dict[str, Any]:
+        m = self.metrics
+        return {
+            "skill": self.name,
+            "outcome": self._status,
+            "failure_reason": self.failure_reason,
+            "t_exe": self.t_exe if self.t_exe is not None else self.t,
+            "max_force": m.max_force,
+            "max_force_filtered": m.max_force_filtered,
+            "d_final": m.d_last,
+            "d_mean": m.d_sum / m.n if m.n else float("nan"),
+            "energy": m.energy,
+            "tanks": self.tanks(),
+        }
+
+    def on_input(self, payload: dict[str, Any]) -> None:
+        pass

@@ -1,0 +1,137 @@
+"""The skills the cell can run, by name, with their parameter models.
+
+``SKILLS[name].make_program(params)`` builds a :class:`core.control.base.Program`; ``parse_params``
+validates a plain dict (e.g. from the CLI's ``--param NAME=VALUE``) and explains bad input with
+the parameter's name and range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from pydantic import BaseModel, ValidationError
+
+from core.skills.insertion_params import InsertionParams
+
+
+@dataclass(frozen=True)
+class SkillSpec:
+    name: str
+    description: str
+    params_model: type[BaseModel]
+    #: the key of models.workcell.TASK_SCENES the skill runs in (for insertion: object A's)
+    scene_task: str
+    factory: Callable[[BaseModel, bool], Any]
+    #: params → scene key, when the scene depends on them (insertion: the object)
+    scene_of: Callable[[BaseModel], str] | None = None
+    #: parameter values this entry presets (e.g. insertion_fsm: method=fsm)
+    preset: tuple[tuple[str, Any], ...] = ()
+
+    def make_program(self, params: BaseModel | dict | None = None, record: bool = False):
+        if not isinstance(params, BaseModel):
+            params = parse_params(self.name, params or {})
+        return self.factory(params, record)
+
+    def scene_for(self, params: BaseModel) -> str:
+        return self.scene_of(params) if self.scene_of else self.scene_task
+
+
+class SkillInputError(ValueError):
+    """Bad skill name or parameters; the message says what is allowed."""
+
+
+def _insertion(params, record):
+    from core.skills.insertion import InsertionSkill
+    return InsertionSkill(params, record=record)
+
+
+def _levering(params, record):
+    from core.skills.levering import LeveringSkill
+    return LeveringSkill(params, record=record)
+
+
+def _unscrewing(params, record):
+    from core.skills.unscrewing import UnscrewingSkill
+    return UnscrewingSkill(params, record=record)
+
+
+def _wiping(params, record):
+    from core.skills.wiping import WipingSkill
+    return WipingSkill(params, record=record)
+
+
+def _specs() -> dict[str, SkillSpec]:
+    out = {
+        "insertion": SkillSpec(
+            "insertion", "peg-in-hole for objects A-D (A.1): behavior tree of Fig. 2, or the FSM "
+            "baseline with method=fsm", InsertionParams, "insertion_A", _insertion,
+            scene_of=lambda p: f"insertion_{p.object}"),
+        "insertion_fsm": SkillSpec(
+            "insertion_fsm", "peg-in-hole with the FSM baseline of A.1 Fig. 2 (upper): wiggles "
+            "until done", InsertionParams, "insertion_A", _insertion,
+            scene_of=lambda p: f"insertion_{p.object}", preset=(("method", "fsm"),)),
+    }
+    try:
+        from core.skills.levering_params import LeveringParams
+        out["levering"] = SkillSpec("levering", "lever a lid open with constraint-based UFIC (A.3 §III-A)",
+                                    LeveringParams, "levering", _levering)
+    except ImportError:
+        pass
+    try:
+        from core.skills.unscrewing_params import UnscrewingParams
+        out["unscrewing"] = SkillSpec("unscrewing", "push-to-start unscrewing, screw out 25 mm "
+                                      "(A.3 §III-B)", UnscrewingParams, "unscrewing", _unscrewing)
+    except ImportError:
+        pass
+    try:
+        from core.skills.wiping_params import WipingParams
+        out["wiping"] = SkillSpec("wiping", "visuo-tactile exploration / wiping of the curved surface "
+                                  "(A.2 Alg. 1)", WipingParams, "wiping", _wiping)
+    except ImportError:
+        pass
+    return out
+
+
+SKILLS: dict[str, SkillSpec] = _specs()
+
+
+def get_skill(name: str) -> SkillSpec:
+    if name not in SKILLS:
+        raise SkillInputError(f"unknown skill {name!r}; known skills: {', '.join(sorted(SKILLS))}")
+    return SKILLS[name]
+
+
+def _range_of(model: type[BaseModel], field: str) -> str:
+    info = model.model_fields.get(field)
+    if info is None:
+        return f"known parameters: {', '.join(model.model_fields)}"
+    lo = hi = None
+    for m in info.metadata:
+        lo = getattr(m, "ge", lo) if getattr(m, "ge", None) is not None else lo
+        hi = getattr(m, "le", hi) if getattr(m, "le", None) is not None else hi
+    parts = []
+    if lo is not None or hi is not None:
+        parts.append(f"allowed range [{lo}, {hi}]")
+    ann = getattr(info.annotation, "__args__", None)
+    if ann and all(isinstance(a, str) for a in ann):
+        parts.append(f"allowed values: {', '.join(ann)}")
+    if info.description:
+        parts.append(info.description)
+    return "; ".join(parts)
+
+
+def parse_params(skill: str, values: dict[str, Any]) -> BaseModel:
+    """Validate ``values`` for ``skill`` (presets of the entry applied first)."""
+    spec = get_skill(skill)
+    merged = dict(spec.preset)
+    merged.update(values)
+    try:
+        return spec.params_model(**merged)
+    except ValidationError as e:
+        lines = []
+        for err in e.errors():
+            field = ".".join(str(x) for x in err["loc"]) or "?"
+            got = f" (got {err['input']!r})" if "input" in err and not isinstance(err["input"], dict) else ""
+            lines.append(f"{field}: {err['msg']}{got}; {_range_of(spec.params_model, field)}")
+        raise SkillInputError(f"invalid parameters for skill {skill!r}:\n  " + "\n  ".join(lines)) from None
