@@ -1,0 +1,157 @@
+"""Guidance mode (A.4 §1; SPEC §1): gravity compensation with damping, so an operator can move the
+arm by hand, plus an optional virtual spring to an operator's target pose and an optional
+operator wrench (the simulated hand). The guided tool's speed and force are limited.
+
+    v_cmd = sat(k/d (p_t − p), v_max),  ω_cmd = sat(k_r/d_r φ(R_t Rᵀ), ω_max)   (0 without a target)
+    F = sat(d (v_cmd − v) − d_brake max(0, ‖v‖ − v_brake) v/‖v‖ + F_op, F_max), likewise M
+    τ = g(q) + Jᵀ [F; M] − d_q q̇
+
+The spring is realised as a saturated velocity command followed by damping, so a far target
+(a large jump) pulls at no more than v_max instead of with a force growing with the distance:
+the speed approaches v_max from below. The brake above v_brake = 0.9 v_max stops an operator
+wrench (or the hand) from driving the tool faster than v_max. Base axes; SI units.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from core.control import checks
+from core.control.limits import check_finite
+from core.observation import Observation
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    damping_trans: float = 100.0  # d, Ns/m
+    damping_rot: float = 5.0  # d_r, Nms/rad
+    spring_trans: float = 200.0  # k, N/m (only with a target pose)
+    spring_rot: float = 10.0  # k_r, Nm/rad
+    max_speed: float = 0.25  # v_max, m/s (ISO/TS 15066's usual 250 mm/s for hand guiding)
+    max_angular_speed: float = 1.0  # ω_max, rad/s
+    max_force: float = 30.0  # F_max, N
+    max_moment: float = 5.0  # M_max, Nm
+    brake_damping: float = 1000.0  # d_brake, Ns/m
+    brake_damping_rot: float = 10.0  # Nms/rad
+    joint_damping: float = 0.5  # d_q, Nms/rad
+
+    def __post_init__(self):
+        checks.in_range("damping_trans", self.damping_trans, 0.0, 1000.0, "Ns/m", lo_open=True)
+        checks.in_range("damping_rot", self.damping_rot, 0.0, 100.0, "Nms/rad", lo_open=True)
+        checks.in_range("spring_trans", self.spring_trans, 0.0, 3000.0, "N/m")
+        checks.in_range("spring_rot", self.spring_rot, 0.0, 300.0, "Nm/rad")
+        checks.in_range("max_speed", self.max_speed, 0.0, 1.0, "m/s", lo_open=True)
+        checks.in_range("max_angular_speed", self.max_angular_speed, 0.0, 3.0, "rad/s", lo_open=True)
+        checks.in_range("max_force", self.max_force, 0.0, 60.0, "N", lo_open=True)
+        checks.in_range("max_moment", self.max_moment, 0.0, 10.0, "Nm", lo_open=True)
+        checks.in_range("brake_damping", self.brake_damping, 0.0, 5000.0, "Ns/m")
+        checks.in_range("brake_damping_rot", self.brake_damping_rot, 0.0, 100.0, "Nms/rad")
+        checks.in_range("joint_damping", self.joint_damping, 0.0, 20.0, "Nms/rad")
+
+
+def _sat(v: np.ndarray, limit: float) -> tuple[np.ndarray, float]:
+    n = math.sqrt(float(v @ v))
+    return (v * (limit / n), n) if n > limit else (v, n)
+
+
+class Guidance:
+    """Gravity compensation + damping (+ spring to ``target`` / operator wrench). Usable as a
+    Program (``tick``) and as a building block (``compute(obs)``).
+
+    Operator input (``on_input``): ``{"target": {"p": [x, y, z], "R": 3×3 (optional)}}`` sets the
+    spring target, ``{"target": None}`` releases it, ``{"wrench": [fx, fy, fz, mx, my, mz]}`` sets
+    the operator wrench (base axes, N / Nm, held until changed)."""
+
+    name = "guidance"
+
+    def __init__(self, params: GuidanceParams | None = None):
+        self.p = params or GuidanceParams()
+        self.p_t: np.ndarray | None = None
+        self.R_t: np.ndarray | None = None
+        self.wrench_op = np.zeros(6)
+        self._v_brake = 0.9 * self.p.max_speed
+        self._w_brake = 0.9 * self.p.max_angular_speed
+        self._i = dict(speed=0.0, v_cmd=0.0, force=0.0, braking=0.0, has_target=0.0, dist=0.0)
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def set_target(self, p: np.ndarray | None, R: np.ndarray | None = None) -> None:
+        if p is None:
+            self.p_t = self.R_t = None
+            return
+        p = np.asarray(p, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ValueError(f"guidance target p must be 3 finite numbers (m), got {p!r}")
+        if R is not None:
+            R = np.asarray(R, dtype=float)
+            if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+                raise ValueError("guidance target R must be a 3x3 rotation matrix")
+        self.p_t, self.R_t = p.copy(), (None if R is None else R.copy())
+
+    def set_wrench(self, wrench) -> None:
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (6,) or not np.isfinite(w).all():
+            raise ValueError(f"operator wrench must be 6 finite numbers [N; Nm], got {wrench!r}")
+        # the simulated hand is held to the same force limit as the tool
+        self.wrench_op = np.concatenate((_sat(w[:3], self.p.max_force)[0], _sat(w[3:], self.p.max_moment)[0]))
+
+    def on_input(self, payload: dict[str, Any]) -> None:
+        if "target" in payload:
+            tgt = payload["target"]
+            self.set_target(None if tgt is None else tgt.get("p"), None if tgt is None else tgt.get("R"))
+        if "wrench" in payload:
+            self.set_wrench(payload["wrench"])
+
+    # ---- the law ------------------------------------------------------------------------------
+    def compute(self, obs: Observation) -> np.ndarray:
+        p, dyn = self.p, obs.dyn
+        v, w = dyn.v_tcp[:3], dyn.v_tcp[3:]
+        if self.p_t is not None:
+            v_cmd, _ = _sat((p.spring_trans / p.damping_trans) * (self.p_t - dyn.p_tcp), p.max_speed)
+            self._i["dist"] = float(np.linalg.norm(self.p_t - dyn.p_tcp))
+        else:
+            v_cmd = _ZERO3
+        if self.R_t is not None:
+            w_cmd, _ = _sat((p.spring_rot / p.damping_rot) * pin.log3(self.R_t @ dyn.R_tcp.T),
+                            p.max_angular_speed)
+        else:
+            w_cmd = _ZERO3
+        F = p.damping_trans * (v_cmd - v) + self.wrench_op[:3]
+        M = p.damping_rot * (w_cmd - w) + self.wrench_op[3:]
+        speed = math.sqrt(float(v @ v))
+        braking = speed > self._v_brake
+        if braking:  # brake: stiff extra damping on the speed above v_brake
+            F = F - (p.brake_damping * (speed - self._v_brake) / speed) * v
+        wn = math.sqrt(float(w @ w))
+        if wn > self._w_brake:
+            M = M - (p.brake_damping_rot * (wn - self._w_brake) / wn) * w
+        F, fn = _sat(F, p.max_force)
+        M, _ = _sat(M, p.max_moment)
+        tau = dyn.g + dyn.J_tcp[:3].T @ F + dyn.J_tcp[3:].T @ M - p.joint_damping * obs.dq
+        i = self._i
+        i.update(speed=speed, v_cmd=math.sqrt(float(v_cmd @ v_cmd)), force=fn, braking=float(braking),
+                 has_target=float(self.p_t is not None))
+        return check_finite(tau, self.name)
+
+    # ---- Program ------------------------------------------------------------------------------
+    def start(self, obs: Observation) -> None:
+        pass
+
+    def tick(self, obs: Observation) -> np.ndarray:
+        return self.compute(obs)
+
+    def status(self) -> str:
+        return "running"
+
+    def info(self) -> dict[str, float]:
+        return dict(self._i)
+
+    def result(self) -> dict[str, Any]:
+        return {}
+
+
+_ZERO3 = np.zeros(3)

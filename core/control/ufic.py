@@ -1,0 +1,248 @@
+"""Unified force-impedance control, UFIC (A.2 eq. 7–13), with contact-alignment shaping ρ_align
+(eq. 17–21), force shaping ρ_frc (eq. 30–31), re-orientation to a surface normal (eq. 22–29) and
+the two energy tanks of §III-C (eq. 37–73). With tanks the law is eq. 72–73:
+
+    f = −K_const x̃ − D_C ẋ̃ − σ(S_t,i) ρ_align K_max x̃ + ρ_frc (λ + σ(S_t,f)(1 − λ)) f_f
+    τ = Jᵀ f + g(q) (+ τ_null)
+
+x̃ = x − x_d (eq. 7). All gains are diagonal in the EE frame (tool z into the surface); ρ_align
+scales the translational stiffness only (eq. 19), the rotational stiffness is the constant part.
+
+Conventions that differ from the printed equations, and why:
+
+* Force sign. ``f_d`` and the measured f^ee are the wrench the robot exerts *on the environment*
+  (= −``obs.wrench_ext``), and the PI acts on f̃ = f_d − f^ee. With the printed f̃ = f_ext − f_d
+  (eq. 12) the integral would grow while the force is too high — positive feedback.
+* The PI (K_p, K_i) acts on ``force_axes`` only (default EE z, where A.2 applies f_d). On an axis
+  with f_d = 0 a PI would fight the sliding friction, and its integral would grow without bound.
+  The integral is clamped (anti-windup) and frozen while the force part is switched off.
+* Damping dissipation ẋ̃ᵀ D ẋ̃ appears in both tank laws (eq. 39 and 57); harvesting it twice would
+  create energy. It goes to the force tank when λ = 1, else (and whatever that tank refuses) to
+  the impedance tank.
+* The tank energies are integrated in J (eq. 39/57 times x_t), and the valves σ are continuous
+  and shrink so one tick never empties a tank below its lower limit (see
+  :mod:`core.control.energy_tank`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.control import checks
+from core.control.energy_tank import FORCE_TANK, IMPEDANCE_TANK, EnergyTank, TankParams
+from core.control.impedance import Vec6, validate_stiffness
+from core.control.limits import MAX_CONTACT_FORCE, check_finite
+from core.control.pose import CartesianTarget, Reorientation, align_to_normal
+from core.control.shaping import ShapingIntegrator, alignment_h, rho_frc_a2
+from core.control.task_space import NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio
+from core.observation import Observation
+
+
+@dataclass(frozen=True)
+class UFICParams:
+    """Defaults: A.2 Table I. Stiffness N/m and Nm/rad, EE axes."""
+
+    K_max: Vec6 = (1000.0, 1000.0, 10.0, 200.0, 200.0, 200.0)
+    #: constant translational stiffness K_const (eq. 56), N/m; the rotational part of K_max is constant
+    K_const_trans: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    damping_ratio: Vec6 = (0.7, 0.7, 0.7, 1.0, 1.0, 1.0)
+    C_m: float = 0.9  # contact alignment margin, J (eq. 18)
+    alpha: float = 1.0  # eq. 17 signal strengths
+    xi: float = 0.08
+    gamma: float = 10.0
+    K_p: float = 0.6  # force PI gains (eq. 11), K_p I and K_i I
+    K_i: float = 0.3  # 1/s
+    force_axes: tuple[bool, ...] = (False, False, True, False, False, False)
+    integral_limit: float = 20.0  # |K_i ∫f̃| bound, N (Nm on moment axes)
+    delta_c: float = 0.04  # eq. 30 margin, m
+    rho_min: float = 0.001
+    rho_align_0: float = 0.0  # ρ_align(0) = 0 in A.2 (starts compliant)
+    use_tanks: bool = True
+    impedance_tank: TankParams = IMPEDANCE_TANK
+    force_tank: TankParams = FORCE_TANK
+    null_space: NullSpaceParams = field(default_factory=NullSpaceParams)
+    reorientation_time: float = 1.0  # T of eq. 28, s
+    refresh_ticks: int = 10
+
+    def __post_init__(self):
+        validate_stiffness("K_max", self.K_max)
+        checks.each_in_range("K_const_trans", self.K_const_trans, 3, 0.0, 5000.0, "N/m")
+        checks.each_in_range("damping_ratio", self.damping_ratio, 6, 0.0, 10.0, lo_open=True)
+        checks.in_range("C_m", self.C_m, 0.0, 1e3, "J", lo_open=True)
+        checks.in_range("alpha", self.alpha, -1e3, 1e3)
+        checks.in_range("xi", self.xi, 0.0, 1e3, "J/rad")
+        checks.in_range("gamma", self.gamma, 0.0, 1e3, "J")
+        checks.in_range("K_p", self.K_p, 0.0, 0.95)  # ≥ 1: the proportional force loop diverges
+        checks.in_range("K_i", self.K_i, 0.0, 100.0, "1/s")
+        if len(self.force_axes) != 6:
+            raise ValueError(f"force_axes must have 6 booleans (EE axes), got {self.force_axes!r}")
+        checks.in_range("integral_limit", self.integral_limit, 0.0, MAX_CONTACT_FORCE, "N")
+        checks.in_range("delta_c", self.delta_c, 0.0, 1.0, "m", lo_open=True)
+        checks.in_range("rho_min", self.rho_min, 0.0, 1.0, lo_open=True)
+        checks.in_range("rho_align_0", self.rho_align_0, 0.0, 1.0)
+        checks.in_range("reorientation_time", self.reorientation_time, 0.0, 60.0, "s", lo_open=True)
+        checks.in_range("refresh_ticks", self.refresh_ticks, 1, 1000, "ticks")
+
+
+class UFIC:
+    """A.2 UFIC with tanks. ``compute(obs, target) -> τ`` (7,), Nm, gravity included; ``target.f_d``
+    (EE frame, N/Nm, robot on environment) is the desired force, None = 0.
+
+    Camera input: :meth:`set_surface` (surface normal in base axes pointing into the surface,
+    orientation error θ rad, curvature l_s); while ρ_align < 1 the reference orientation turns
+    to the normal (Alg. 1, eq. 22–29)."""
+
+    name = "ufic"
+
+    def __init__(self, params: UFICParams | None = None):
+        p = self.p = params or UFICParams()
+        self.ts = TaskSpace(p.refresh_ticks)
+        self.null = NullSpace(p.null_space)
+        self._K_max = np.array(p.K_max, dtype=float)
+        self._K_var_t = self._K_max[:3].copy()  # ρ_align scales this (eq. 19)
+        self._K_const = np.concatenate((p.K_const_trans, self._K_max[3:]))
+        self._zeta = np.array(p.damping_ratio, dtype=float)
+        self._mask = np.array(p.force_axes, dtype=float)
+        self.D = np.zeros(6)
+        self.rho_align = ShapingIntegrator(p.rho_align_0, p.rho_min)
+        self.reorient = Reorientation(p.reorientation_time)
+        self.tank_imp = EnergyTank(p.impedance_tank)
+        self.tank_frc = EnergyTank(p.force_tank)
+        self._fd_max2 = MAX_CONTACT_FORCE ** 2
+        self.reset_state()
+        self._started = False
+
+    def reset_state(self) -> None:
+        self.integral = np.zeros(6)  # ∫ f̃ dt, N s
+        self._theta = 0.0
+        self._l_s = 0.0
+        self._normal: np.ndarray | None = None
+        self._i = dict(rho_align=self.rho_align.rho, rho_frc=1.0, C_align=0.0, lambda_passive=1.0,
+                       sigma_imp=1.0, sigma_frc=1.0, beta_imp=1.0, beta_frc=1.0, f_meas=0.0, f_des=0.0,
+                       power_frc=0.0, power_var=0.0, reorienting=0.0)
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def set_surface(self, normal: np.ndarray | None, theta: float = 0.0, curvature: float = 0.0) -> None:
+        """Camera estimate (A.2 eq. 15–16, 22): ``normal`` base axes, into the surface (None: keep
+        the orientation); ``theta`` rad; ``curvature`` l_s (dimensionless)."""
+        self._theta = float(theta)
+        self._l_s = float(curvature)
+        self._normal = None if normal is None else np.asarray(normal, dtype=float)
+
+    def start(self, obs: Observation) -> None:
+        self.ts.reset()
+        self.null.start(obs.q)
+        self._started = True
+
+    # ---- the law ------------------------------------------------------------------------------
+    def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
+        if not self._started:
+            self.start(obs)
+        p, dyn, ts, info = self.p, obs.dyn, self.ts, self._i
+        dt = self._dt(obs.t)
+
+        R_d = target.R
+        if self._normal is not None and self.rho_align.rho < 1.0:  # Alg. 1: align while compliant
+            self.reorient.start(R_d if not self.reorient.active else self.reorient.R_at(obs.t),
+                                self._normal, obs.t)
+            self._normal = None
+        if self.reorient.active:
+            R_d = self.reorient.R_at(obs.t)
+        count = ts._count
+        ts.update(dyn, target.p, R_d, target.twist)  # x̃ = x − x_d (eq. 7)
+        if count % ts.refresh_ticks == 0:
+            self.D = damping_from_ratio(self._K_max, self._zeta, ts.lam_ee_diag)
+        xt, xdt = ts.xt_ee, ts.xdt_ee
+
+        # contact alignment monitoring, eq. 17–21 (f_extᵀ x̃ is frame-invariant: base axes)
+        C, h = alignment_h(float(obs.wrench_ext @ ts.xt), self._theta, self._l_s, p.alpha, p.xi,
+                           p.gamma, p.C_m)
+        rho_align = self.rho_align.step(h, dt)
+
+        # force controller, eq. 11–12 (EE frame; robot-on-environment sign, see module doc)
+        f_d = target.f_d
+        if f_d is None:
+            f_d = _ZERO6
+        elif float(f_d @ f_d) > self._fd_max2:
+            f_d = f_d * (MAX_CONTACT_FORCE / math.sqrt(float(f_d @ f_d)))
+        f_meas = -(ts.R6.T @ obs.wrench_ext)
+        f_err = self._mask * (f_d - f_meas)  # f̃
+        rho_frc = rho_frc_a2(float(f_d @ xt), float(xt[2]), p.delta_c)  # eq. 30
+        f_f = rho_frc * (f_d + p.K_p * f_err + p.K_i * self.integral)  # eq. 11, 31
+
+        # energy tanks, eq. 37–45 (force) and 52–63 (impedance)
+        Dxdt = self.D * xdt
+        diss = float(xdt @ Dxdt)  # ẋ̃ᵀ D ẋ̃ ≥ 0, W
+        P_f = float(xdt @ f_f)  # power the force part feeds the robot, W
+        f_var = np.zeros(6)
+        f_var[:3] = -(rho_align * self._K_var_t) * xt[:3]  # −ρ_align K_max x̃ (eq. 19, 56)
+        P_var = float(xdt @ f_var)
+        if p.use_tanks:
+            tf, ti = self.tank_frc, self.tank_imp
+            lam = 1.0 if P_f < 0.0 else 0.0  # eq. 38
+            beta_f, beta_i = tf.beta(), ti.beta()
+            if lam:
+                sig_f = tf.sigma()
+                gain_f = 1.0
+                tf_in = beta_f * (diss - P_f)  # eq. 39, λ = 1
+                diss_i = (1.0 - beta_f) * diss
+            else:
+                sig_f = tf.sigma()
+                sig_f *= tf.drain_scale(sig_f * P_f, dt)
+                gain_f = sig_f
+                tf_in = -sig_f * P_f  # u_t,f of eq. 42–43
+                diss_i = diss
+            sig_i = ti.sigma()
+            sig_i *= ti.drain_scale(sig_i * P_var, dt)
+            ti_in = beta_i * diss_i - sig_i * P_var  # eq. 57, 61–62
+            tf.step(tf_in, dt)
+            ti.step(ti_in, dt)
+            f_force = gain_f * f_f  # eq. 73
+            f_var *= sig_i  # eq. 72
+            info.update(lambda_passive=lam, sigma_imp=sig_i, sigma_frc=sig_f, beta_imp=beta_i,
+                        beta_frc=beta_f)
+        else:
+            f_force = f_f  # eq. 13, 31
+
+        # anti-windup: integrate only while the force part acts
+        if rho_frc * (info["sigma_frc"] if p.use_tanks else 1.0) > 1e-3:
+            self.integral += f_err * dt
+            lim = p.integral_limit / p.K_i if p.K_i > 0 else 0.0
+            np.clip(self.integral, -lim, lim, out=self.integral)
+
+        f_ee = f_var + f_force - self._K_const * xt - Dxdt  # eq. 72–73
+        tau = ts.J_ee.T @ f_ee + dyn.g
+        tn = self.null.torque(ts, obs.q, obs.dq)
+        if tn is not None:
+            tau = tau + tn
+        info.update(rho_align=rho_align, rho_frc=rho_frc, C_align=C, f_meas=float(f_meas[2]),
+                    f_des=float(f_d[2]), power_frc=P_f, power_var=P_var,
+                    reorienting=float(self.reorient.active))
+        return check_finite(tau, self.name)
+
+    def _dt(self, t: float) -> float:
+        last = getattr(self, "_t_last", None)
+        self._t_last = t
+        if last is None or not (0.0 < t - last < 0.1):
+            return 0.001
+        return t - last
+
+    # ---- telemetry ----------------------------------------------------------------------------
+    def storage(self, obs: Observation) -> float:
+        """A.2 eq. 64/69 storage S_overall = ½ x̃ᵀ K_const x̃ + S_t,i + S_t,f + ½ q̇ᵀ M q̇, J, for
+        the pose error of the last tick."""
+        xt = self.ts.xt_ee
+        return float(0.5 * xt @ (self._K_const * xt) + self.tank_imp.energy + self.tank_frc.energy
+                     + 0.5 * obs.dq @ obs.dyn.M @ obs.dq)
+
+    def info(self) -> dict[str, float]:
+        i = self._i
+        i["tank_imp"] = self.tank_imp.energy
+        i["tank_frc"] = self.tank_frc.energy
+        return dict(i)
+
+
+_ZERO6 = np.zeros(6)
