@@ -162,6 +162,7 @@ def test_hole_inner_size_is_object_plus_two_clearances(board, obj):
 def test_round_holes_are_round_enough(board):
     """Between ring faces the polygon is wider; at 28 boxes at most r(1/cos(π/28) - 1)."""
     m, d = board
+    assert 24 <= fx.RING_BOXES <= 32 and fx.RING_BOXES % 4 == 0  # SPEC §6; faces on ±x, ±y
     for obj in "BC":
         p, _ = fx.hole_pose(obj)
         c = p - [0, 0, 0.02]
@@ -201,7 +202,8 @@ def test_hole_pose_points_at_the_hole(offset):
 
 def test_free_peg_c_enters_its_hole_and_a_fat_one_does_not():
     """A free 0.2 kg cylinder pressed down with 10 N (SPEC §6's setting) slides into hole C to
-    the floor and, tipped, tilts to the geometric limit atan(2c/L); 0.2 mm fatter it stays out."""
+    the floor and, tipped, tilts by the play the walls allow (c/L to 2c/L); 0.2 mm fatter it
+    stays out."""
     o = OBJECTS["C"]
     results = {}
     for extra in (0.0, 2e-4):
@@ -232,8 +234,10 @@ def test_free_peg_c_enters_its_hole_and_a_fat_one_does_not():
     bottom, tilt = results[0.0]
     print(f"peg C in hole C: tilt {tilt * 1e3:.2f} mrad, fat peg bottom {results[2e-4][0]:.4f} m")
     assert bottom == pytest.approx(p[2] - fx.HOLE_DEPTH, abs=1e-5)
-    limit = math.atan(2 * o.sim_clearance / fx.HOLE_DEPTH)  # 45 mm engaged, 2c of play
-    assert 0.5 * limit < tilt < 1.2 * limit
+    # 45 mm engaged: tipping about a bottom edge that stays centred (floor friction) the top
+    # meets the wall after c; with the bottom slid to the far wall after 2c
+    c_over_l = o.sim_clearance / fx.HOLE_DEPTH
+    assert 0.9 * c_over_l < tilt < 2.2 * c_over_l
     assert results[2e-4][0] > p[2] - 1e-4, "a peg wider than the hole must not get in"
 
 
