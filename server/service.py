@@ -95,7 +95,7 @@ class CellService:
             active = self._active
         if active is not None:
             try:
-                self.cell.submit(self.commands.AbortProgram())
+                self.cell.submit(self.commands.AbortProgram(reason="server shut down during the run"))
             except Exception:  # the cell may already be stopping; the run is closed below anyway
                 log.exception("abort on shutdown")
             deadline = time.monotonic() + 2.0

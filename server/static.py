@@ -44,6 +44,12 @@ def index():
     return _send(WEB_DIR / "index.html")
 
 
+@router.get("/favicon.ico")
+def favicon():
+    from fastapi import Response
+    return Response(status_code=204)
+
+
 @router.get("/static/{path:path}")
 def web_file(path: str):
     if path.startswith("node_modules") or "/node_modules" in path:

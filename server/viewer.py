@@ -5,9 +5,9 @@ What it shows: the Panda's links (collision STLs via trimesh), the workcell's pr
 the goal and target frames, contact points, and a transform-controls gizmo — the operator's
 hand in guidance mode.
 
-How it moves: each body is a viser frame node whose position/wxyz is set directly. The body
-poses come from our *own* MjData of the same model, fed with the snapshot's joint positions and
-run through ``mj_kinematics`` (the cell's MjData is never touched). Measured on this machine
+How it moves: each body is a viser frame node whose position/wxyz is set directly from the
+snapshot's ``body_poses`` (the cell's MjData is never touched; the viewer compiles its own copy
+of the scene's MjModel only to read the geoms). Measured on this machine
 (2 cores, no client connected): setting position + wxyz of one frame costs ~75 µs, so the 11
 moving bodies cost ~0.8 ms per update. ViserUrdf.update_cfg does the same job through yourdfpy's
 forward kinematics and costs 1.5–3 ms per call (figure from the project brief; yourdfpy is not
@@ -50,7 +50,7 @@ class Viewer:
         self._thread: threading.Thread | None = None
         self._scene_lock = threading.Lock()
         self._pending_scene = None
-        self._bodies: dict[int, object] = {}  # movable body id -> frame handle
+        self._bodies: dict[str, object] = {}  # movable body name -> frame handle
         self._dragging = False
         self.update_ms = 0.0  # last update's cost, for the benchmark and the logs
 
@@ -60,8 +60,11 @@ class Viewer:
         self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
         self.port = self.server.get_port()
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (1.6, -1.2, 1.1)
-        self.server.initial_camera.look_at = (0.35, 0.0, 0.25)
+        # the panel would cover half of the dashboard's small view: collapsed sidebar, no branding
+        self.server.gui.configure_theme(control_layout="collapsible", control_width="small",
+                                        show_logo=False, show_share_button=False)
+        self.server.initial_camera.position = (1.7, -1.3, 1.15)
+        self.server.initial_camera.look_at = (0.25, 0.0, 0.3)
         self._build_static()
         self._build_scene(self.svc.scene)
         self.svc.scene_listeners.append(self._on_scene)
@@ -84,7 +87,6 @@ class Viewer:
     # ---- scene --------------------------------------------------------------------------------
     def _build_static(self) -> None:
         sc = self.server.scene
-        sc.add_grid("/grid", width=2.0, height=2.0, position=(0.3, 0.0, -0.041), cell_size=0.1)
         self.wrench = sc.add_arrows("/wrench", points=np.zeros((1, 2, 3), np.float32), colors=(230, 60, 30),
                                     shaft_radius=0.004, head_radius=0.01, head_length=0.02)
         self.contacts = sc.add_point_cloud("/contacts", points=np.zeros((1, 3), np.float32),
@@ -106,15 +108,15 @@ class Viewer:
             h.remove()
         self._bodies, self._static_nodes = {}, []
         m = build_workcell(scene)
-        self.model, self.data = m, mujoco.MjData(m)
-        mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
-        mujoco.mj_kinematics(m, self.data)
+        d = mujoco.MjData(m)  # our own copy, only for the initial (home) poses of the bodies
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        mujoco.mj_kinematics(m, d)
         for b in range(1, m.nbody):
             name = m.body(b).name or f"body{b}"
             static = m.body_weldid[b] == 0
-            node = sc.add_frame(f"/world/{name}", show_axes=False, position=self.data.xpos[b],
-                                wxyz=self.data.xquat[b])
-            (self._static_nodes.append(node) if static else self._bodies.__setitem__(b, node))
+            node = sc.add_frame(f"/world/{name}", show_axes=False, position=d.xpos[b],
+                                wxyz=d.xquat[b])
+            (self._static_nodes.append(node) if static else self._bodies.__setitem__(name, node))
             if name in ROBOT_BODIES:
                 mesh = trimesh.load(panda.mesh_path(name), force="mesh")
                 sc.add_mesh_trimesh(f"/world/{name}/mesh", mesh)
@@ -172,19 +174,14 @@ class Viewer:
 
     def update(self, snap: dict) -> None:
         t0 = time.perf_counter()
-        m, d = self.model, self.data
-        q = snap.get("q")
-        if q is not None:
-            d.qpos[:7] = q
-        fq = snap.get("fixture_qpos")  # fixture joints (lid hinge, screw), when the snapshot has them
-        if fq is not None and len(fq) == m.nq - 7:
-            d.qpos[7:] = fq
-        mujoco.mj_kinematics(m, d)
+        poses = snap.get("body_poses") or {}
         with self.server.atomic():
-            for b, node in self._bodies.items():
-                node.position = d.xpos[b]
-                node.wxyz = d.xquat[b]
-            p = np.asarray(snap.get("p_tcp", d.site_xpos[m.site("tcp").id]), dtype=np.float32)
+            for name, node in self._bodies.items():
+                pose = poses.get(name)
+                if pose is not None:
+                    node.position = pose[:3]
+                    node.wxyz = pose[3:7]
+            p = np.asarray(snap.get("p_tcp", (0.0, 0.0, 0.0)), dtype=np.float32)
             w = np.asarray(snap.get("wrench_ext", np.zeros(6)), dtype=np.float32)[:3]
             self.wrench.points = np.stack([p, p + w * FORCE_SCALE])[None]
             self.wrench.visible = bool(np.linalg.norm(w) > 0.5)
@@ -203,7 +200,7 @@ class Viewer:
                 handle.wxyz = pose.get("wxyz", (1.0, 0.0, 0.0, 0.0))
         if not self._dragging:  # the hand rests on the TCP until the operator grabs it
             self.hand.position = p_tcp
-            quat = snap.get("quat_tcp") or snap.get("quat")
+            quat = snap.get("quat_tcp")
             if quat is not None and len(quat) == 4:
                 self.hand.wxyz = quat
 

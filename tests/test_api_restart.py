@@ -1,0 +1,46 @@
+"""Run history and telemetry survive a server restart on the same SQLite file; a run cut off by
+a shutdown is closed as aborted, never left "running"."""
+
+from __future__ import annotations
+
+import time
+
+from server.settings import Settings
+from server.testing import LiveServer, register_test_skills
+
+
+def _wait(c, run_id, timeout=10):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = c.get(f"/api/runs/{run_id}").json()
+        if r["status"] in ("succeeded", "failed", "aborted"):
+            return r
+        time.sleep(0.05)
+    raise AssertionError(r)
+
+
+def test_history_survives_a_restart(tmp_path):
+    register_test_skills()
+    settings = Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp_path / 'cell.db'}")
+    with LiveServer(settings) as srv, srv.client() as c:
+        done = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.3}}).json()["id"]
+        assert _wait(c, done)["status"] == "succeeded"
+        assert c.post("/api/faults", json={"kind": "reset"}).status_code == 201
+        cut = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 30}}).json()["id"]
+        time.sleep(0.3)
+    # shut down mid-run: the run is aborted and stored with its telemetry
+    with LiveServer(settings) as srv, srv.client() as c:
+        page = c.get("/api/runs").json()
+        assert [r["id"] for r in page["items"]] == [cut, done]
+        first = c.get(f"/api/runs/{done}").json()
+        assert first["status"] == "succeeded" and first["result"]["outcome"] == "succeeded"
+        last = c.get(f"/api/runs/{cut}").json()
+        assert last["status"] == "aborted" and "shut down" in (last["reason"] or "") + str(last["result"])
+        tel = c.get(f"/api/runs/{done}/telemetry", params={"fields": "wrench_ext", "rate": 100}).json()
+        assert len(tel["t"]) >= 25
+        assert len(c.get(f"/api/runs/{cut}/telemetry", params={"rate": 100}).json()["t"]) >= 10
+        assert c.get("/api/faults").json()["items"][0]["kind"] == "reset"
+        # new runs continue the numbering
+        nxt = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.1}}).json()["id"]
+        assert nxt > cut
+        _wait(c, nxt)
