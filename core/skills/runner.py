@@ -1,0 +1,89 @@
+"""Run one skill headless in the simulator: ``run_skill(name, params, json_out, plot)``.
+
+Single-threaded and as fast as the machine allows (the :class:`core.cell.sim.Simulator` stepped
+in a loop, no pacing). The camera is on only for skills that use it (wiping).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+from core.cell.camera import CameraConfig
+from core.cell.sim import SimOptions, Simulator
+from core.skills.registry import get_skill, parse_params
+from models.workcell import SceneConfig
+
+#: skills that read the flange camera
+CAMERA_SKILLS = {"wiping"}
+
+
+def _clean(x: Any) -> Any:
+    """JSON-safe copy: NaN/inf → None, numpy scalars → float."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def simulate(name: str, params: dict[str, Any] | None = None, record: bool = False,
+             scene: SceneConfig | None = None, max_time: float | None = None):
+    """Build the scene and the skill program, run until the skill ends; returns (program, result).
+
+    ``scene`` overrides the skill's default scene (e.g. with a fixture offset: fault injection —
+    the skill itself still aims at the nominal pose). ``max_time`` s caps the simulated time
+    (default: the skill's own timeout + 5 s)."""
+    spec = get_skill(name)
+    p = parse_params(name, params or {})
+    scene = scene or SceneConfig.for_task(spec.scene_for(p))
+    cam = CameraConfig() if name in CAMERA_SKILLS else CameraConfig(rate_hz=0)
+    sim = Simulator(scene, SimOptions(camera=cam))
+    prog = spec.make_program(p, record=record)
+    sim.set_program(prog)
+    n_max = int(((max_time if max_time is not None else prog.t_max + 5.0)) / sim.dt)
+    wall0 = time.perf_counter()
+    n = 0
+    while n < n_max:
+        sim.tick()
+        n += 1
+        if prog.status() != "running" or sim.fault is not None:
+            break
+    wall = time.perf_counter() - wall0
+    r = prog.result()
+    if sim.fault is not None and r["outcome"] == "running":
+        r["outcome"], r["failure_reason"] = "failed", f"instability: {sim.fault.reason}"
+    elif r["outcome"] == "running":
+        r["outcome"], r["failure_reason"] = "failed", "timeout"
+    r.update(params=p.model_dump(), scene=scene.tool + ":" + ",".join(scene.fixtures),
+             fixture_offsets={k: list(v) for k, v in scene.fixture_offsets.items()},
+             sim_time=n * sim.dt, wall_time=wall, real_time_factor=n * sim.dt / wall if wall > 0 else None,
+             fixture_state=sim.fixture_state())
+    return prog, _clean(r)
+
+
+def run_skill(name: str, params: dict[str, Any] | None = None, json_out: bool = False,
+              plot: str | None = None) -> dict:
+    """Run ``name`` with ``params`` (plain values, validated against the skill's model; a bad
+    name or value raises :class:`core.skills.registry.SkillInputError` with what is allowed).
+    Prints the result (JSON with ``json_out``), saves a figure to ``plot`` if given."""
+    prog, r = simulate(name, params, record=plot is not None)
+    if plot:
+        from core.skills.plots import PLOTTERS
+        PLOTTERS[name](prog, r, plot)
+        r["plot"] = plot
+    if json_out:
+        print(json.dumps(r))
+    else:
+        why = f" ({r['failure_reason']})" if r.get("failure_reason") else ""
+        print(f"{name}: {r['outcome']}{why} in {r['t_exe']:.3f} s simulated; max force {r['max_force']:.1f} N "
+              f"(filtered {r.get('max_force_filtered', float('nan')):.1f} N), distance to goal "
+              f"{1e3 * (r['d_final'] or float('nan')):.2f} mm, energy {r['energy']:.3f} J, "
+              f"real-time factor {r['real_time_factor']:.1f}")
+    return r

@@ -1,0 +1,202 @@
+"""Wiping / visuo-tactile exploration of the curved surface (A.2 Alg. 1, §IV) with VA-UFIC.
+
+    Wiping (Sequence, memory) ─ Approach ─ Contact ─ Explore (Parallel, ends with Wipe) ─ Wipe
+                                                                                       └ Align
+
+Approach and Contact run the Cartesian impedance of the skills (F_ff = 0): to ``h_above`` over
+the start point, then down along the tool axis at ``v_contact`` until ``f_contact`` (switching
+to force control in free space, with ρ_align = 0 and only damping, hit the surface at 0.4 m/s
+and 360 N, measured). Wipe runs core.control's UFIC (A.2 Table I gains, tanks) with
+f_d = [0, 0, f_d, 0, 0, 0] (EE frame) and, in Wipe, x_d(t) = x_0 + R_0 [B sin ωt, B(cos ωt − 1) − v t, 0]
+(the EE-frame policy of A.2 §IV). Align processes flange-camera depth frames at ``camera_rate_hz``:
+PCA normal and curvature (eq. 14–16) go to the UFIC, whose contact alignment monitor (eq. 17–21)
+shapes the stiffness and re-orients the tool (eq. 22–29).
+
+Evaluation (ground truth, not seen by the skill): motion error x/y = TCP − x_d in base axes,
+z = TCP height − surface height under it; force error = measured − desired along EE z.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+from py_trees.common import ParallelPolicy, Status
+
+from core.control.pose import CartesianTarget
+from core.control.ufic import UFIC, UFICParams
+from core.estimation.filters import BlackmanFilter
+from core.estimation.surface import estimate_surface
+from core.observation import Observation
+from core.skills.impedance import CartesianCommand, ImpedanceController
+from core.skills.primitives import Approach, Contact
+from core.skills.program import SkillProgram
+from core.skills.wiping_params import WipingParams
+from models.fixtures import surface_height, wipe_start_pose
+
+
+class Wipe(py_trees.behaviour.Behaviour):
+    """The A.2 §IV policy x_d(t) in the start frame; SUCCESS after ``duration`` s."""
+
+    def __init__(self, ctx, name: str = "Wipe"):
+        super().__init__(name)
+        self.ctx = ctx
+
+    def update(self) -> Status:
+        c, p = self.ctx, self.ctx.params
+        t = c.t - c.t_wipe0
+        B, w = p.amplitude, p.omega
+        local = np.array([B * math.sin(w * t), B * (math.cos(w * t) - 1.0) - p.drift * t, 0.0])
+        c.x_d = c.p0 + c.R0 @ local
+        c.v_d = c.R0 @ np.array([B * w * math.cos(w * t), -B * w * math.sin(w * t) - p.drift, 0.0])
+        c.wiping = True
+        return Status.SUCCESS if t >= p.duration else Status.RUNNING
+
+
+class Align(py_trees.behaviour.Behaviour):
+    """Feed the camera's surface estimate (eq. 14–16) to the UFIC at ``camera_rate_hz``; never ends."""
+
+    def __init__(self, ctx, name: str = "Align"):
+        super().__init__(name)
+        self.ctx = ctx
+        self.t_last = -1e9
+        self.frame_t = -1.0
+
+    def update(self) -> Status:
+        c = self.ctx
+        f = c.obs.depth
+        if not c.params.use_camera or f is None or f.t == self.frame_t or \
+                c.t - self.t_last < 1.0 / c.params.camera_rate_hz:
+            return Status.RUNNING
+        self.frame_t, self.t_last = f.t, c.t
+        est = estimate_surface(f, radius=c.params.patch_radius)
+        if est is not None:
+            c.ufic.set_surface(est.normal_base, est.theta, est.curvature)
+            c.theta, c.l_s = est.theta, est.curvature
+            c.n_frames += 1
+        return Status.RUNNING
+
+
+def build_tree(ctx) -> py_trees.behaviour.Behaviour:
+    explore = py_trees.composites.Parallel(
+        "Explore", policy=ParallelPolicy.SuccessOnSelected(children=[], synchronise=False),
+        children=[Wipe(ctx), Align(ctx)])
+    explore.policy.children = [explore.children[0]]
+    return py_trees.composites.Sequence("Wiping", memory=True,
+                                        children=[Approach(ctx), Contact(ctx), explore])
+
+
+class WipingSkill(SkillProgram):
+    name = "wiping"
+    trace_columns = ("t", "x", "y", "z", "x_d", "y_d", "z_d", "z_surf", "f_meas", "f_filt", "f_des", "rho_align",
+                     "rho_frc", "tank_imp", "tank_frc", "theta", "l_s", "wiping")
+
+    def __init__(self, params: WipingParams, record: bool = False):
+        self.params = p = params
+        self.p0, self.R0 = wipe_start_pose()  # nominal
+        self.approach_pose = (self.p0 - p.h_above * self.R0[:, 2], self.R0)
+        self.K_approach = np.array([1500.0] * 3 + [100.0] * 3)
+        self.v_approach = p.v_approach
+        # for the Contact primitive: descend along the tool axis
+        self.axis_in = self.R0[:, 2].copy()
+        self.v_contact, self.f_contact, self.h_above = p.v_contact, p.f_contact, p.h_above
+        self.eps_in = math.inf
+        self.contact_max_depth = 0.02
+        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=self.R0.copy(), K=self.K_approach)
+        self.imp = ImpedanceController()
+        self.ufic = UFIC(UFICParams(C_m=p.C_m, xi=p.xi, gamma=p.gamma))
+        self._ufic_on = False
+        self.f_d = np.array([0.0, 0.0, p.f_d, 0.0, 0.0, 0.0])
+        self.x_d = self.p0.copy()
+        self.v_d = np.zeros(3)
+        self.t_wipe0 = 0.0
+        self.wiping = False
+        self.f_meas = 0.0
+        self.theta = self.l_s = 0.0
+        self.n_frames = 0
+        self.tree_failure = None
+        self._err = []  # (ex, ey, ez, ef) per wiping tick
+        self._lost = 0
+        self._f_filter = BlackmanFilter(50)
+        self._f_filt = 0.0
+        super().__init__(build_tree(self), 2.0 * p.duration + 30.0, p.force_limit, record=record)
+
+    def depth(self) -> float:
+        """TCP travel past the start point along the tool axis, m."""
+        return float((self.obs.dyn.p_tcp - self.p0) @ self.axis_in)
+
+    def on_contact(self) -> None:
+        """Contact made: hand over to the UFIC, start the policy clock."""
+        self.ufic.start(self.obs)
+        self._ufic_on = True
+        self.t_wipe0 = self.t
+
+    def before_tree(self, obs: Observation) -> None:
+        self.f_meas = -float(obs.wrench_ext[:3] @ obs.dyn.R_tcp[:, 2])  # robot on surface, EE z, N
+        self._f_filt = self._f_filter.update(self.f_meas)
+
+    def control(self, obs: Observation) -> np.ndarray:
+        if not self._ufic_on:
+            return self.imp.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+        if self._status != "running":
+            self.x_d = obs.dyn.p_tcp.copy() if self.t_exe == self.t else self.x_d
+            self.v_d = np.zeros(3)
+        twist = np.concatenate((self.v_d, np.zeros(3)))
+        tgt = CartesianTarget(p=self.x_d, R=self.R0, twist=twist,
+                              f_d=self.f_d if self._status == "running" else None)
+        tau = self.ufic.compute(obs, tgt)
+        if self.wiping and self._status == "running":
+            p = obs.dyn.p_tcp
+            try:
+                ez = p[2] - surface_height(p[0], p[1])
+            except ValueError:  # off the surface
+                ez = float("nan")
+            self._err.append((p[0] - self.x_d[0], p[1] - self.x_d[1], ez, self.f_meas - self.params.f_d))
+            if self._f_filt < 1.0:  # contact lost: eq. 6-filtered force below 1 N
+                self._lost += 1
+        return tau
+
+    def guard(self, obs: Observation) -> str | None:
+        if self.wiping and len(self._err) > 1000 and self._lost > self.params.contact_loss_max * \
+                self.params.duration * 1000:
+            return "contact_lost"
+        if self._ufic_on and self.ufic.tank_imp.energy <= self.ufic.tank_imp.p.lower + 1e-9 and \
+                self.ufic.tank_frc.energy <= self.ufic.tank_frc.p.lower + 1e-9:
+            return "tanks_empty"
+        return None
+
+    def distance_to_goal(self, obs: Observation) -> float:
+        e = obs.dyn.p_tcp - self.x_d
+        return math.sqrt(float(e @ e))
+
+    def tanks(self) -> dict[str, float]:
+        return {"tank_imp": self.ufic.tank_imp.energy, "tank_frc": self.ufic.tank_frc.energy}
+
+    def live(self) -> dict[str, float | str]:
+        i = self.ufic._i
+        return {"rho_align": i["rho_align"], "rho_frc": i["rho_frc"], "f_meas": self.f_meas,
+                "theta": self.theta, "l_s": self.l_s}
+
+    def trace_row(self, obs: Observation) -> tuple[float, ...]:
+        p = obs.dyn.p_tcp
+        try:
+            zs = surface_height(p[0], p[1])
+        except ValueError:
+            zs = float("nan")
+        i = self.ufic._i
+        return (obs.t, *p, *self.x_d, zs, self.f_meas, self._f_filt, self.params.f_d if self._ufic_on else 0.0,
+                i["rho_align"], i["rho_frc"], self.ufic.tank_imp.energy, self.ufic.tank_frc.energy,
+                self.theta, self.l_s, float(self.wiping))
+
+    def result(self) -> dict:
+        r = super().result()
+        e = np.array(self._err).reshape(-1, 4)
+        if len(e):
+            r["motion_mae"] = np.abs(e[:, :3]).mean(axis=0).tolist()
+            r["motion_rmse"] = np.sqrt((e[:, :3] ** 2).mean(axis=0)).tolist()
+            r["force_mae"] = float(np.abs(e[:, 3]).mean())
+            r["force_rmse"] = float(np.sqrt((e[:, 3] ** 2).mean()))
+        r["contact_lost_fraction"] = self._lost / max(len(e), 1)
+        r["camera_frames_used"] = self.n_frames
+        return r
