@@ -377,15 +377,12 @@ def _screw(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
     # measured); the head wins the contact (priority) and makes it frictionless (condim 1).
     head.priority = 1
     head.condim = 1
-    # a slot across the head top, so the turning is visible to the eye (visual only)
-    slot = screw.add_geom(name="screw_mark", type=_BOX, size=[r * 0.9, 0.0008, 0.0003],
-                          pos=[0, 0, h + 0.0003], rgba=[0.9, 0.6, 0.1, 1], group=GROUP_FIXTURE,
-                          contype=0, conaffinity=0, mass=0.0)
-    del slot
-    shank = screw.add_geom(name="screw_shank", type=_CYL, size=[0.004, 0.0125, 0], pos=[0, 0, -0.0125],
-                           rgba=[0.6, 0.6, 0.6, 1], group=GROUP_FIXTURE, contype=0, conaffinity=0,
-                           mass=0.004)
-    del shank
+    # a stripe across the head top, so the turning is visible (no collisions; it stands
+    # 0.1 mm proud, which the depth camera may see)
+    screw.add_geom(name="screw_mark", type=_BOX, size=[r * 0.9, 0.0008, 0.0003], pos=[0, 0, h - 0.0002],
+                   rgba=[0.9, 0.6, 0.1, 1], group=GROUP_FIXTURE, contype=0, conaffinity=0, mass=0.0)
+    screw.add_geom(name="screw_shank", type=_CYL, size=[0.004, 0.0125, 0], pos=[0, 0, -0.0125],
+                   rgba=[0.6, 0.6, 0.6, 1], group=GROUP_FIXTURE, contype=0, conaffinity=0, mass=0.004)
     # The thread as two servos on one commanded angle (see the section comment for why not a
     # joint equality): the hinge follows the angle, the slide follows pitch/2π times it.
     turn_act = spec.add_actuator(name="screw_driver", target="screw_turn", trntype=mujoco.mjtTrn.mjTRN_JOINT)
