@@ -308,7 +308,9 @@ def lever_pose(offset_xy=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray
     ``pos`` (m): the push point on the lid's tail, LEVER_ARM in front of the hinge, on the
     tail's top surface (the slot floor the tip meets); ``R``: TCP orientation, blade's 20 mm
     side along the hinge axis; ``direction``: unit vector the tip pushes along to lever the lid
-    open (base -z). Pushing with F at LEVER_ARM gives F·LEVER_ARM N·m on the hinge."""
+    open (base -z). Pushing with F at LEVER_ARM gives F·LEVER_ARM N·m on the hinge. The tail
+    is 100 mm wide along the hinge axis (tool y for R): A.3's sweep B sin(2πωt), B = 0.04 m,
+    along tool y keeps the 20 mm blade on the tail."""
     p = np.array(LID_ORIGIN) + _offset(offset_xy) + np.array(LID_HINGE)
     p += np.array([-LEVER_ARM, 0.0, -TAIL_DROP])
     return p, R_DOWN.copy(), np.array([0.0, 0.0, -1.0])

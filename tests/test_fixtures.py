@@ -324,6 +324,20 @@ def test_lid_latch_holds_below_threshold_and_opens_above(torque, opens):
         assert top < fx.LATCH_ANGLE and cell.state()["lid_latched"] == 1.0
 
 
+def test_lever_pose_is_on_the_tail_across_the_sweep():
+    m = build_workcell(SceneConfig.for_task("levering"))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    p, R, _ = fx.lever_pose()
+    for s in (-0.049, 0.0, 0.049):  # A.3's ±40 mm sweep along tool y, plus half the blade
+        at = p + s * R[:, 1]
+        assert _ray(m, d, at + [0, 0, 0.1], [0, 0, -1]) == pytest.approx(0.1, abs=1e-9)
+    # and the push point really is on the lid's tail, not on the housing
+    gid = np.zeros(1, np.int32)
+    mujoco.mj_ray(m, d, p + [0, 0, 0.1], np.array([0, 0, -1.0]), GROUP0, 1, -1, gid)
+    assert m.geom(gid[0]).name == "lid_tail"
+
+
 def test_lever_tip_pushing_the_tail_opens_the_lid():
     """The lever tool at lever_pose, moved along the levering direction by 15 mm (IK, 2 s)."""
     cell = _Cell(SceneConfig.for_task("levering"))
