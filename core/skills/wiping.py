@@ -48,6 +48,10 @@ class Wipe(py_trees.behaviour.Behaviour):
         t = c.t - c.t_wipe0
         B, w = p.amplitude, p.omega
         local = np.array([B * math.sin(w * t), B * (math.cos(w * t) - 1.0) - p.drift * t, 0.0])
+        if c.ufic.rho_align.rho < p.rho_anchor:
+            # compliant: the actual translational pose is fed back as the desired one and the
+            # policy continues from there (A.2 §III-B, Alg. 1 "T_ee,d ← R_ee,d and x_ee,t")
+            c.p0 = c.obs.dyn.p_tcp - c.R0 @ local
         c.x_d = c.p0 + c.R0 @ local
         c.v_d = c.R0 @ np.array([B * w * math.cos(w * t), -B * w * math.sin(w * t) - p.drift, 0.0])
         c.wiping = True
@@ -72,6 +76,7 @@ class Align(py_trees.behaviour.Behaviour):
         self.frame_t, self.t_last = f.t, c.t
         est = estimate_surface(f, radius=c.params.patch_radius)
         if est is not None:
+            c.last_surface = est
             c.ufic.set_surface(est.normal_base, est.theta, est.curvature)
             c.theta, c.l_s = est.theta, est.curvature
             c.n_frames += 1
@@ -105,7 +110,7 @@ class WipingSkill(SkillProgram):
         self.contact_max_depth = 0.02
         self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=self.R0.copy(), K=self.K_approach)
         self.imp = ImpedanceController()
-        self.ufic = UFIC(UFICParams(C_m=p.C_m, xi=p.xi, gamma=p.gamma))
+        self.ufic = UFIC(UFICParams(C_m=p.C_m, xi=p.xi, gamma=p.gamma, K_p=p.K_p, K_i=p.K_i))
         self._ufic_on = False
         self.f_d = np.array([0.0, 0.0, p.f_d, 0.0, 0.0, 0.0])
         self.x_d = self.p0.copy()
@@ -115,6 +120,7 @@ class WipingSkill(SkillProgram):
         self.f_meas = 0.0
         self.theta = self.l_s = 0.0
         self.n_frames = 0
+        self.last_surface = None  # the last SurfaceEstimate
         self.tree_failure = None
         self._err = []  # (ex, ey, ez, ef) per wiping tick
         self._lost = 0
