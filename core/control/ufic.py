@@ -112,6 +112,7 @@ class UFIC:
         self.tank_imp = EnergyTank(p.impedance_tank)
         self.tank_frc = EnergyTank(p.force_tank)
         self._fd_max2 = MAX_CONTACT_FORCE ** 2
+        self._rho_pinned = False
         self.reset_state()
         self._started = False
 
@@ -122,7 +123,8 @@ class UFIC:
         self._normal: np.ndarray | None = None
         self._i = dict(rho_align=self.rho_align.rho, rho_frc=1.0, C_align=0.0, lambda_passive=1.0,
                        sigma_imp=1.0, sigma_frc=1.0, beta_imp=1.0, beta_frc=1.0, f_meas=0.0, f_des=0.0,
-                       power_frc=0.0, power_var=0.0, reorienting=0.0)
+                       power_frc=0.0, power_var=0.0, reorienting=0.0,
+                       f_frc_cmd=0.0)
 
     # ---- inputs -------------------------------------------------------------------------------
     def set_surface(self, normal: np.ndarray | None, theta: float = 0.0, curvature: float = 0.0) -> None:
@@ -131,6 +133,14 @@ class UFIC:
         self._theta = float(theta)
         self._l_s = float(curvature)
         self._normal = None if normal is None else np.asarray(normal, dtype=float)
+
+    def pin_rho_align(self, value: float | None) -> None:
+        """Hold ρ_align at ``value`` ∈ [0, 1] instead of running eq. 20 (a stiffness profile
+        K_var(t) = value · K_max scheduled from outside); None resumes eq. 20 from there."""
+        if value is not None:
+            checks.in_range("rho_align", value, 0.0, 1.0)
+            self.rho_align.rho = float(value)
+        self._rho_pinned = value is not None
 
     def start(self, obs: Observation) -> None:
         self.ts.reset()
@@ -160,7 +170,7 @@ class UFIC:
         # contact alignment monitoring, eq. 17–21 (f_extᵀ x̃ is frame-invariant: base axes)
         C, h = alignment_h(float(obs.wrench_ext @ ts.xt), self._theta, self._l_s, p.alpha, p.xi,
                            p.gamma, p.C_m)
-        rho_align = self.rho_align.step(h, dt)
+        rho_align = self.rho_align.rho if self._rho_pinned else self.rho_align.step(h, dt)
 
         # force controller, eq. 11–12 (EE frame; robot-on-environment sign, see module doc)
         f_d = target.f_d
@@ -219,6 +229,7 @@ class UFIC:
         if tn is not None:
             tau = tau + tn
         info.update(rho_align=rho_align, rho_frc=rho_frc, C_align=C, f_meas=float(f_meas[2]),
+                    f_frc_cmd=float(f_force[2]),
                     f_des=float(f_d[2]), power_frc=P_f, power_var=P_var,
                     reorienting=float(self.reorient.active))
         return check_finite(tau, self.name)
@@ -240,8 +251,8 @@ class UFIC:
 
     def info(self) -> dict[str, float]:
         i = self._i
-        i["tank_imp"] = self.tank_imp.energy
-        i["tank_frc"] = self.tank_frc.energy
+        i["tank_imp"] = float(self.tank_imp.energy)
+        i["tank_frc"] = float(self.tank_frc.energy)
         return dict(i)
 
 

@@ -1,0 +1,57 @@
+"""Guidance mode: gravity compensation with damping, spring to an operator's target, limits."""
+
+import numpy as np
+
+from core.control.guidance import Guidance, GuidanceParams
+from test_control_support import make_sim
+
+
+def test_holds_still_under_gravity_compensation():
+    sim = make_sim(fixtures=())
+    g = Guidance()
+    sim.set_program(g)
+    p0 = sim.observe().dyn.p_tcp.copy()
+    sim.run(300)
+    assert np.linalg.norm(sim.last_obs.dyn.p_tcp - p0) < 1e-4
+
+
+def test_moves_to_a_target_5cm_away_and_stops():
+    sim = make_sim(fixtures=())
+    g = Guidance()
+    sim.set_program(g)
+    p0 = sim.observe().dyn.p_tcp.copy()
+    goal = p0 + np.array([0.03, -0.03, -0.0283])  # 5 cm away
+    g.on_input({"target": {"p": goal.tolist()}})
+    obs = sim.run(3000)
+    assert np.linalg.norm(obs.dyn.p_tcp - goal) < 1e-3
+    assert np.linalg.norm(obs.dyn.v_tcp[:3]) < 2e-3
+    sim.run(300)
+    assert np.linalg.norm(sim.last_obs.dyn.p_tcp - goal) < 1e-3  # and stays
+
+
+def test_large_target_jump_never_exceeds_speed_limit():
+    sim = make_sim(fixtures=())
+    params = GuidanceParams(max_speed=0.2)
+    g = Guidance(params)
+    sim.set_program(g)
+    p0 = sim.observe().dyn.p_tcp.copy()
+    g.set_target(p0 + np.array([0.1, 0.3, -0.2]))  # 37 cm jump
+    speeds, forces = [], []
+    for _ in range(2500):
+        o = sim.tick()
+        speeds.append(np.linalg.norm(o.dyn.v_tcp[:3]))
+        forces.append(g.info()["force"])
+    assert sim.fault is None
+    assert max(speeds) <= params.max_speed, f"peak speed {max(speeds):.3f} m/s"
+    assert max(speeds) > 0.8 * params.max_speed  # it did travel at about the limit
+    assert max(forces) <= params.max_force + 1e-9
+
+
+def test_operator_wrench_is_speed_and_force_limited():
+    sim = make_sim(fixtures=())
+    g = Guidance()
+    sim.set_program(g)
+    g.on_input({"wrench": [0.0, -80.0, 0.0, 0.0, 0.0, 0.0]})  # beyond max_force: clipped to 30 N
+    speeds = [np.linalg.norm(sim.tick().dyn.v_tcp[:3]) for _ in range(1500)]
+    assert max(speeds) <= g.p.max_speed
+    assert g.info()["force"] <= g.p.max_force + 1e-9
