@@ -101,10 +101,11 @@ def plot_wiping(prog, result: dict, path: str) -> None:
 
 def plot_phase(prog, result: dict, path: str) -> None:
     """Task phase plot: force on the environment vs velocity along the force axis (A.3 Fig. 5)."""
-    f = _col(prog, "f_meas")
-    v = _col(prog, "v_axis")
+    on = _col(prog, "f_d") > 0  # the task phase: after contact, force control on
+    f = _smooth(_col(prog, "f_meas"))[on]
+    v = _smooth(_col(prog, "v_axis"))[on]
     fig, ax = plt.subplots(figsize=(5, 4))
-    sc = ax.scatter(1e3 * _smooth(v), _smooth(f), c=_col(prog, "t"), s=2, cmap="viridis")
+    sc = ax.scatter(1e3 * v, f, c=_col(prog, "t")[on], s=2, cmap="viridis")
     fig.colorbar(sc, label="t [s]")
     ax.set_xlabel("velocity along the force axis [mm/s]")
     ax.set_ylabel("force on the environment [N]")

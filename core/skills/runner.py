@@ -61,7 +61,7 @@ def simulate(name: str, params: dict[str, Any] | None = None, record: bool = Fal
         r["outcome"], r["failure_reason"] = "failed", f"instability: {sim.fault.reason}"
     elif r["outcome"] == "running":
         r["outcome"], r["failure_reason"] = "failed", "timeout"
-    r.update(params=p.model_dump(), scene=scene.tool + ":" + ",".join(scene.fixtures),
+    r.update(d_unit=getattr(prog, "d_unit", "m"), params=p.model_dump(), scene=scene.tool + ":" + ",".join(scene.fixtures),
              fixture_offsets={k: list(v) for k, v in scene.fixture_offsets.items()},
              sim_time=n * sim.dt, wall_time=wall, real_time_factor=n * sim.dt / wall if wall > 0 else None,
              fixture_state=sim.fixture_state())
@@ -82,8 +82,9 @@ def run_skill(name: str, params: dict[str, Any] | None = None, json_out: bool = 
         print(json.dumps(r))
     else:
         why = f" ({r['failure_reason']})" if r.get("failure_reason") else ""
+        unit = getattr(prog, "d_unit", "m")
         print(f"{name}: {r['outcome']}{why} in {r['t_exe']:.3f} s simulated; max force {r['max_force']:.1f} N "
               f"(filtered {r.get('max_force_filtered', float('nan')):.1f} N), distance to goal "
-              f"{1e3 * (r['d_final'] or float('nan')):.2f} mm, energy {r['energy']:.3f} J, "
-              f"real-time factor {r['real_time_factor']:.1f}")
+              f"{r['d_final'] if r['d_final'] is not None else float('nan'):.4g} {unit}, energy "
+              f"{r['energy']:.3f} J, real-time factor {r['real_time_factor']:.1f}")
     return r

@@ -1,0 +1,119 @@
+"""Common part of the A.3 tactile skills (levering, unscrewing): Approach and Contact on the
+skills' Cartesian impedance, then the task primitive on core.control's constraint-based UFIC
+(A.3 eq. 1–24) with the constrained EE axis d = 3 (z, into the work).
+
+The task primitive writes ``ctx.x_free`` (5,) — x_d^t on the free axes [x, y, rx, ry, rz] of the
+contact frame (m, rad) — and ``ctx.f_d`` (N along EE z, robot on environment). The contact frame
+is the TCP pose when Contact ended (base frame).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import py_trees
+
+from core.control.constrained_ufic import ConstrainedUFIC, ConstrainedUFICParams
+from core.control.pose import CartesianTarget
+from core.observation import Observation
+from core.skills.impedance import CartesianCommand, ImpedanceController
+from core.skills.primitives import Approach, Contact
+from core.skills.program import SkillProgram
+
+
+class ConstrainedSkill(SkillProgram):
+    """Subclasses give the start pose (p, R) of the tool tip, a ``task`` behaviour and
+    ``success``-related readouts; ``params`` must carry S_t, S_min, delta_c, K_max_trans,
+    K_max_rot, f_d, h_above, v_approach, v_contact, f_contact, force_limit, t_max."""
+
+    trace_columns = ("t", "f_meas", "v_axis", "f_d", "rho_imp", "rho_c", "rho_frc", "lambda", "progress",
+                     "w_norm")
+
+    def __init__(self, params, start_pose: tuple[np.ndarray, np.ndarray], task: py_trees.behaviour.Behaviour,
+                 name: str, record: bool = False):
+        self.params = p = params
+        p0, R0 = start_pose
+        self.p_start, self.R0 = p0, R0
+        self.axis_in = R0[:, 2].copy()
+        self.approach_pose = (p0 - p.h_above * self.axis_in, R0)
+        self.K_approach = np.array([1500.0] * 3 + [100.0] * 3)
+        self.v_approach, self.v_contact, self.f_contact, self.h_above = \
+            p.v_approach, p.v_contact, p.f_contact, p.h_above
+        self.eps_in = math.inf
+        self.contact_max_depth = p.contact_max_depth
+        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=R0.copy(), K=self.K_approach)
+        self.imp = ImpedanceController()
+        self.cufic = ConstrainedUFIC(ConstrainedUFICParams(
+            constrained_axis=3, K_max_trans=p.K_max_trans, K_max_rot=p.K_max_rot, S_t=p.S_t,
+            S_min=p.S_min, delta_c=p.delta_c))
+        self._cufic_on = False
+        self.p_contact = p0.copy()
+        self.R_contact = R0.copy()
+        self.t_contact: float | None = None
+        self.x_free = np.zeros(5)
+        self.f_d = 0.0
+        self.f_meas = 0.0
+        self.tree_failure = None
+        root = py_trees.composites.Sequence(name.capitalize(), memory=True,
+                                            children=[Approach(self), Contact(self), task])
+        super().__init__(root, p.t_max, p.force_limit, record=record)
+        self.name = name
+
+    # ---- for the Contact primitive ------------------------------------------------------------
+    def depth(self) -> float:
+        """TCP travel past the start point along the tool axis, m."""
+        return float((self.obs.dyn.p_tcp - self.p_start) @ self.axis_in)
+
+    def on_contact(self) -> None:
+        self.p_contact = self.obs.dyn.p_tcp.copy()
+        self.R_contact = self.obs.dyn.R_tcp.copy()
+        self.t_contact = self.t
+        self.cufic.start(self.obs)
+        self._cufic_on = True
+
+    # ---- SkillProgram hooks -------------------------------------------------------------------
+    def before_tree(self, obs: Observation) -> None:
+        self.f_meas = -float(obs.wrench_ext[:3] @ obs.dyn.R_tcp[:, 2])  # robot on work, EE z, N
+
+    def target(self) -> CartesianTarget:
+        """x_d from the free-axis reference in the contact frame (A.3 eq. 5); f_d along EE z."""
+        xf = self.x_free
+        p = self.p_contact + self.R_contact @ np.array([xf[0], xf[1], 0.0])
+        R = self.R_contact @ pin.exp3(np.asarray(xf[2:], dtype=float))
+        f_d = np.array([0.0, 0.0, self.f_d if self._status == "running" else 0.0, 0.0, 0.0, 0.0])
+        return CartesianTarget(p=p, R=R, f_d=f_d)
+
+    def control(self, obs: Observation) -> np.ndarray:
+        if not self._cufic_on:
+            return self.imp.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+        return self.cufic.compute(obs, self.target())
+
+    def progress(self) -> float:
+        """Task progress in [0, 1] (1: done), from the fixture readout."""
+        raise NotImplementedError
+
+    def live(self) -> dict[str, float | str]:
+        i = self.cufic._i
+        return {"rho_imp": i["rho_imp"], "rho_c": i["rho_c"], "rho_frc": i["rho_frc"],
+                "f_meas": self.f_meas, "progress": self.progress()}
+
+    def trace_row(self, obs: Observation) -> tuple[float, ...]:
+        i = self.cufic._i
+        v = float(obs.dyn.v_tcp[:3] @ obs.dyn.R_tcp[:, 2])
+        w = obs.dyn.v_tcp[3:]
+        return (obs.t, self.f_meas, v, self.f_d, i["rho_imp"], i["rho_c"], i["rho_frc"], i["lambda_c"],
+                self.progress(), math.sqrt(float(w @ w)))
+
+    def result(self) -> dict:
+        r = super().result()
+        r["progress"] = self.progress()
+        r["t_contact"] = self.t_contact
+        if self.trace is not None and self.trace.rows:
+            a = self.trace.array()
+            c = self.trace.columns
+            on = a[:, c.index("f_d")] > 0
+            if on.any():
+                r["ee_angular_speed_mean"] = float(a[on, c.index("w_norm")].mean())  # rad/s
+        return r
