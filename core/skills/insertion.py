@@ -167,9 +167,12 @@ class InsertionSkill(SkillProgram):
             self.estimator.update(self.t, self._depth, self._speed, F_r - self._f_axial)  # eq. 9
 
     def guard(self, obs: Observation) -> str | None:
+        # A.4 §3.2: the peg sits on the board instead of in the hole (still searching, not past the
+        # entry): stop at 10 N in z
         if (self.t_contact is not None or self.root.children[1].status == Status.RUNNING) and \
-                self.estimator.state == ContactState.SEARCHING and self._f_axial_f > self.params.f_search_stop:
-            return "search_force_limit"  # A.4 §3.2: searching failed, stop at 10 N in z
+                self.estimator.state == ContactState.SEARCHING and self._depth < self.eps_in and \
+                self._f_axial_f > self.params.f_search_stop:
+            return "search_force_limit"
         return None
 
     def control(self, obs: Observation) -> np.ndarray:
