@@ -69,7 +69,8 @@ def _figure(rows: list[dict], summary: dict, path: Path) -> None:
             ax[1].hist(ok, bins=15, alpha=0.6, color=c, label=f"{m.upper()} completed (n={len(ok)})")
     ax[1].set_xlabel("execution time of completed trials [s]")
     ax[1].set_ylabel("trials")
-    ax[1].legend()
+    if ax[1].get_legend_handles_labels()[0]:
+        ax[1].legend()
     fig.suptitle("Object A, parameters sampled around A.1 Table I, same samples for both methods")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
