@@ -1,37 +1,54 @@
-"""Parameter sampling for the insertion experiments (A.1 §III-A): Gaussian around Table I,
-box-constrained to each parameter's bounds (eq. 10)."""
+"""Seeded parameter sampling inside a skill's pydantic bounds.
+
+A.1 §II-D eq. 10: Gaussian perturbations are mapped into the box [ξ_min, ξ_max] element-wise
+(clipping). The box here is the ``ge``/``le`` of each field of the skill's parameter model.
+"""
 
 from __future__ import annotations
 
+import math
+from typing import Mapping
+
 import numpy as np
-
-from core.skills.insertion_params import InsertionParams
-
-#: the parameters of A.1 Table I that are sampled
-TABLE_I = ("K_xyz", "K_r", "a_x", "a_y", "a_z", "a_rx", "a_ry", "a_rz", "phi_x", "phi_y", "phi_rx",
-           "phi_ry", "phi_rz", "f_x", "f_y", "f_rx", "f_ry", "f_rz")
+from pydantic import BaseModel
 
 
-def bounds(name: str) -> tuple[float, float]:
-    lo = hi = None
-    for m in InsertionParams.model_fields[name].metadata:
-        lo = getattr(m, "ge", None) if getattr(m, "ge", None) is not None else lo
-        hi = getattr(m, "le", None) if getattr(m, "le", None) is not None else hi
+def field_bounds(model: type[BaseModel], name: str) -> tuple[float, float]:
+    """(lo, hi) of a numeric field from its ``ge``/``le`` (±inf when unbounded)."""
+    info = model.model_fields.get(name)
+    if info is None:
+        raise KeyError(f"{model.__name__} has no parameter {name!r}")
+    lo, hi = -math.inf, math.inf
+    for m in info.metadata:
+        if getattr(m, "ge", None) is not None:
+            lo = float(m.ge)
+        if getattr(m, "le", None) is not None:
+            hi = float(m.le)
     return lo, hi
 
 
-def sample_table_i(n: int, seed: int, rel_sigma: float = 0.3, phase_sigma: float = 0.5) -> list[dict]:
-    """``n`` parameter sets: each Table I value v drawn from N(v, (rel_sigma·|v|)²), phases from
-    N(φ, phase_sigma²) rad, then clipped to the field's [ge, le] (A.1 eq. 10)."""
+def gaussian_samples(model: type[BaseModel], center: Mapping[str, float], sigma: Mapping[str, float],
+                     n: int, seed: int, fixed: Mapping | None = None) -> list[dict]:
+    """``n`` parameter dicts: every key of ``sigma`` drawn from N(center, sigma²) and clipped to
+    the field's bounds (eq. 10), every other key of ``center`` and all of ``fixed`` as given.
+    Validated against ``model``. Same (center, sigma, n, seed) → same samples."""
     rng = np.random.default_rng(seed)
-    base = InsertionParams()
+    names = list(sigma)
+    mu = np.array([center[k] for k in names], dtype=float)
+    sd = np.array([sigma[k] for k in names], dtype=float)
+    lo_hi = np.array([field_bounds(model, k) for k in names], dtype=float).reshape(-1, 2)
+    draws = np.clip(rng.normal(mu, sd, size=(n, len(names))), lo_hi[:, 0], lo_hi[:, 1])
     out = []
-    for _ in range(n):
-        d = {}
-        for k in TABLE_I:
-            v = getattr(base, k)
-            s = phase_sigma if k.startswith("phi") else rel_sigma * abs(v)
-            lo, hi = bounds(k)
-            d[k] = float(np.clip(rng.normal(v, s), lo, hi))
+    for row in draws:
+        d = {k: v for k, v in center.items() if k not in sigma}
+        d.update({k: float(v) for k, v in zip(names, row)})
+        d.update(fixed or {})
+        model(**d)  # raises if anything is out of bounds
         out.append(d)
     return out
+
+
+def uniform_offsets(n: int, half_range: float, seed: int) -> list[tuple[float, float]]:
+    """``n`` fixture offsets (dx, dy) uniform in [−half_range, half_range]² m."""
+    rng = np.random.default_rng(seed)
+    return [(float(a), float(b)) for a, b in rng.uniform(-half_range, half_range, size=(n, 2))]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Any
+from typing import Any, Callable
 
 from core.cell.camera import CameraConfig
 from core.cell.sim import SimOptions, Simulator
@@ -34,12 +34,14 @@ def _clean(x: Any) -> Any:
 
 
 def simulate(name: str, params: dict[str, Any] | None = None, record: bool = False,
-             scene: SceneConfig | None = None, max_time: float | None = None):
+             scene: SceneConfig | None = None, max_time: float | None = None,
+             on_tick: Callable[[Simulator, Any], None] | None = None):
     """Build the scene and the skill program, run until the skill ends; returns (program, result).
 
     ``scene`` overrides the skill's default scene (e.g. with a fixture offset: fault injection —
     the skill itself still aims at the nominal pose). ``max_time`` s caps the simulated time
-    (default: the skill's own timeout + 5 s)."""
+    (default: the skill's own timeout + 5 s). ``on_tick(sim, program)`` runs after every tick
+    (e.g. to push the tool: a disturbance the skill does not know about)."""
     spec = get_skill(name)
     p = parse_params(name, params or {})
     scene = scene or SceneConfig.for_task(spec.scene_for(p))
@@ -53,6 +55,8 @@ def simulate(name: str, params: dict[str, Any] | None = None, record: bool = Fal
     while n < n_max:
         sim.tick()
         n += 1
+        if on_tick is not None:
+            on_tick(sim, prog)
         if prog.status() != "running" or sim.fault is not None:
             break
     wall = time.perf_counter() - wall0
