@@ -5,6 +5,8 @@ Both keep ring buffers and cost O(N) resp. O(1) per sample; nothing re-filters t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -56,7 +58,7 @@ class MovingZScore:
     Running sums of the samples relative to the first one keep it O(1) and well conditioned; the
     sums are recomputed exactly every ``n`` pushes so that round-off cannot drift. ``sigma_floor``
     (same unit as x) bounds σ from below, so a perfectly still signal does not turn every
-    micro-motion into an anomaly.
+    micro-motion into an anomaly. Plain Python floats: cheaper than numpy for scalars.
     """
 
     def __init__(self, n: int, sigma_floor: float = 0.0):
@@ -64,7 +66,7 @@ class MovingZScore:
             raise ValueError(f"z-score window must hold ≥ 2 samples, got {n}")
         self.n = n
         self.sigma_floor = sigma_floor
-        self._buf = np.zeros(n)
+        self._buf = [0.0] * n
         self._i = 0
         self._count = 0
         self._ref: float | None = None
@@ -79,10 +81,11 @@ class MovingZScore:
     def mean_std(self) -> tuple[float, float]:
         """μ and σ (floored) of the buffered samples; (nan, nan) when fewer than 2."""
         if self._count < 2:
-            return float("nan"), float("nan")
+            return math.nan, math.nan
         m = self._s1 / self._count
-        var = max(self._s2 / self._count - m * m, 0.0)
-        return m + self._ref, max(np.sqrt(var), self.sigma_floor)
+        var = self._s2 / self._count - m * m
+        sd = math.sqrt(var) if var > 0.0 else 0.0
+        return m + self._ref, (sd if sd > self.sigma_floor else self.sigma_floor)
 
     def score(self, x: float) -> float:
         """z-score of ``x`` against the buffer (0 while fewer than 2 samples are buffered)."""
@@ -90,26 +93,27 @@ class MovingZScore:
             return 0.0
         mu, sd = self.mean_std()
         if sd <= 0.0:
-            return 0.0 if x == mu else float(np.sign(x - mu) * np.inf)
+            return 0.0 if x == mu else math.copysign(math.inf, x - mu)
         return (x - mu) / sd
 
     def push(self, x: float) -> None:
         if self._ref is None:
             self._ref = x
         y = x - self._ref
+        buf, i = self._buf, self._i
         if self._count == self.n:
-            old = self._buf[self._i]
+            old = buf[i]
             self._s1 -= old
             self._s2 -= old * old
         else:
             self._count += 1
-        self._buf[self._i] = y
+        buf[i] = y
         self._s1 += y
         self._s2 += y * y
-        self._i = (self._i + 1) % self.n
+        self._i = i + 1 if i + 1 < self.n else 0
         self._since_exact += 1
         if self._since_exact >= self.n:
-            live = self._buf[: self._count] if self._count < self.n else self._buf
-            self._s1 = float(live.sum())
-            self._s2 = float(live @ live)
+            live = buf[: self._count]
+            self._s1 = math.fsum(live)
+            self._s2 = math.fsum(v * v for v in live)
             self._since_exact = 0

@@ -20,7 +20,8 @@ from core.robot_model import Dynamics
 @dataclass
 class CartesianCommand:
     """The primitives' output each tick. Base frame, SI: ``p_d`` m, ``R_d``, ``v_d`` (6,) m/s and
-    rad/s, ``K`` (6,) N/m and Nm/rad, ``F_ff`` (6,) N and Nm in base axes at the TCP."""
+    rad/s, ``K`` (6,) N/m and Nm/rad (assign a new array to change it: the controller caches its
+    damping per K object), ``F_ff`` (6,) N and Nm in base axes at the TCP."""
 
     p_d: np.ndarray
     R_d: np.ndarray
@@ -56,11 +57,14 @@ class ImpedanceController:
         if self._n % self.lambda_every == 0:  # Λ and the null-space projector change slowly
             Minv_Jt = np.linalg.solve(dyn.M, J.T)
             self._lam = np.diag(np.linalg.inv(J @ Minv_Jt)).clip(1e-3)
-            self._P = J.T @ np.linalg.solve(J @ J.T, J)  # Jᵀ (J⁺)ᵀ, (7, 7)
+            self._N = np.eye(7) - J.T @ np.linalg.solve(J @ J.T, J)  # I − Jᵀ (J⁺)ᵀ, (7, 7)
             self._D_unit = 2.0 * self.zeta * np.sqrt(self._lam)
+            self._K_key = None
         self._n += 1
-        D = self._D_unit * np.sqrt(cmd.K)  # D = 2ζ√(K Λ_ii)
-        F = cmd.F_ff + cmd.K * self.error(dyn, cmd) + D * (cmd.v_d - dyn.v_tcp)  # eq. 2
+        if cmd.K is not self._K_key:  # D = 2ζ√(K Λ_ii), recomputed when K changes
+            self._K_key = cmd.K
+            self._D = self._D_unit * np.sqrt(cmd.K)
+        F = cmd.F_ff + cmd.K * self.error(dyn, cmd) + self._D * (cmd.v_d - dyn.v_tcp)  # eq. 2
         self.wrench = F
         tau_n = self.k_null * (self.q_rest - q) - self.d_null * dq
-        return J.T @ F + (tau_n - self._P @ tau_n) + dyn.nle
+        return J.T @ F + self._N @ tau_n + dyn.nle
