@@ -105,7 +105,7 @@ def run(skill: str, n_trials: int = 20, processes: int = 2, seed: int = 0, offse
         for k in ("motion_mae", "motion_rmse"):
             vals = [r[k] for r in rows if r.get(k)]
             summary[k + "_mm"] = (1e3 * np.nanmean(np.array(vals, dtype=float), axis=0)).tolist() if vals else None
-        for k in ("force_mae", "force_rmse"):
+        for k in ("force_mae", "force_rmse", "force_mae_filtered", "force_rmse_filtered"):
             vals = [r[k] for r in rows if r.get(k) is not None]
             summary[k] = float(np.mean(vals)) if vals else None
         summary["tank_imp_max"] = float(max(max(r["trace"]["tank_imp"]) for r in rows))

@@ -158,7 +158,8 @@ class WipingSkill(SkillProgram):
                 ez = p[2] - surface_height(p[0], p[1])
             except ValueError:  # off the surface
                 ez = float("nan")
-            self._err.append((p[0] - self.x_d[0], p[1] - self.x_d[1], ez, self.f_meas - self.params.f_d))
+            self._err.append((p[0] - self.x_d[0], p[1] - self.x_d[1], ez, self.f_meas - self.params.f_d,
+                              self._f_filt - self.params.f_d))
             if self._f_filt < 1.0:  # contact lost: eq. 6-filtered force below 1 N
                 self._lost += 1
         return tau
@@ -197,12 +198,14 @@ class WipingSkill(SkillProgram):
 
     def result(self) -> dict:
         r = super().result()
-        e = np.array(self._err).reshape(-1, 4)
+        e = np.array(self._err).reshape(-1, 5)
         if len(e):
-            r["motion_mae"] = np.abs(e[:, :3]).mean(axis=0).tolist()
-            r["motion_rmse"] = np.sqrt((e[:, :3] ** 2).mean(axis=0)).tolist()
+            r["motion_mae"] = np.nanmean(np.abs(e[:, :3]), axis=0).tolist()
+            r["motion_rmse"] = np.sqrt(np.nanmean(e[:, :3] ** 2, axis=0)).tolist()
             r["force_mae"] = float(np.abs(e[:, 3]).mean())
             r["force_rmse"] = float(np.sqrt((e[:, 3] ** 2).mean()))
+            r["force_mae_filtered"] = float(np.abs(e[:, 4]).mean())  # eq. 6-filtered force
+            r["force_rmse_filtered"] = float(np.sqrt((e[:, 4] ** 2).mean()))
         r["contact_lost_fraction"] = self._lost / max(len(e), 1)
         r["camera_frames_used"] = self.n_frames
         return r
