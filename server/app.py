@@ -70,7 +70,9 @@ def serve(host: str | None = None, port: int | None = None, viser_port: int | No
     settings = Settings.from_env(host=host, port=port, viser_port=viser_port, db_url=db_url, token=token).validate()
     app = create_app(settings)
     logging.basicConfig(level=getattr(logging, log_level.upper(), logging.INFO))
-    # ws_ping: drop dead WebSocket peers; timeout_graceful_shutdown: open WebSockets cannot
-    # hold the shutdown hostage
+    # ws_ping: drop dead WebSocket peers; no permessage-deflate: compressing 300 small frames/s
+    # cost more CPU (GIL time taken from the loop) than the bytes saved on localhost;
+    # timeout_graceful_shutdown: open WebSockets cannot hold the shutdown hostage
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=log_level,
-                ws_ping_interval=20, ws_ping_timeout=20, timeout_graceful_shutdown=3)
+                ws_ping_interval=20, ws_ping_timeout=20, ws_per_message_deflate=False,
+                timeout_graceful_shutdown=3)

@@ -110,7 +110,8 @@ class LiveServer:
         self.settings = settings
         self.app = create_app(settings)
         cfg = uvicorn.Config(self.app, host=settings.host, port=settings.port, log_level="warning",
-                             ws_ping_interval=None, timeout_graceful_shutdown=2)
+                             ws_ping_interval=None, ws_per_message_deflate=False,
+                             timeout_graceful_shutdown=2)
         self.server = uvicorn.Server(cfg)
         self.thread = threading.Thread(target=self.server.run, name="test-uvicorn", daemon=True)
 

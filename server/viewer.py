@@ -60,9 +60,9 @@ class Viewer:
         self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
         self.port = self.server.get_port()
         self.server.scene.set_up_direction("+z")
-        # the panel would cover half of the dashboard's small view: collapsed sidebar, no branding
-        self.server.gui.configure_theme(control_layout="collapsible", control_width="small",
-                                        show_logo=False, show_share_button=False)
+        # the panel would cover half of the dashboard's small view: minimised, no branding
+        self.server.gui.configure_theme(control_width="small", show_logo=False, show_share_button=False)
+        self.server.gui.main_panel.minimize()
         self.server.initial_camera.position = (1.7, -1.3, 1.15)
         self.server.initial_camera.look_at = (0.25, 0.0, 0.3)
         self._build_static()
@@ -94,8 +94,6 @@ class Viewer:
         self.goal = sc.add_frame("/goal", axes_length=0.08, axes_radius=0.004, visible=False)
         self.target = sc.add_frame("/target", axes_length=0.06, axes_radius=0.003, visible=False)
         self.hand = sc.add_transform_controls("/hand", scale=0.15, opacity=0.9)
-        self.hand.on_drag_start(lambda _e: setattr(self, "_dragging", True))
-        self.hand.on_drag_end(lambda _e: setattr(self, "_dragging", False))
         self.hand.on_update(self._on_hand)
 
     def _build_scene(self, scene) -> None:
@@ -211,17 +209,22 @@ class Viewer:
             self.contacts.colors = np.tile(np.array([[255, 200, 0]], np.uint8), (len(pts), 1))
         self.contacts.visible = bool(pts)
 
-    def _on_hand(self, _event) -> None:
+    async def _on_hand(self, event) -> None:
         """The gizmo moved: in guidance mode it is the operator's hand, so forward its pose.
 
         With a token configured the viser port cannot check it, so the view is then read-only
         and guidance goes through the authenticated /ws/guidance instead."""
-        if not self._dragging or self.svc.settings.auth_required:
+        # async callback: viser awaits it on its event loop, so the phases arrive in order
+        phase = getattr(event, "phase", "update")
+        self._dragging = phase != "end"
+        if phase == "end" or self.svc.settings.auth_required:
             return
         if not self.svc.guidance_state()["active"]:
             return
-        try:
-            self.svc.send_input({"pose": {"position": [float(x) for x in self.hand.position],
-                                          "wxyz": [float(x) for x in self.hand.wxyz]}})
-        except ValueError as e:
+        from server.schemas import GuidanceInput
+        try:  # the same validation as /ws/guidance: the gizmo can be dragged off the workspace
+            inp = GuidanceInput.model_validate({"pose": {"position": [float(x) for x in self.hand.position],
+                                                         "wxyz": [float(x) for x in self.hand.wxyz]}})
+            self.svc.send_input(inp.model_dump(exclude_none=True, mode="json"))
+        except ValueError as e:  # pydantic's ValidationError and the cell's CommandError
             log.warning("guidance input refused: %s", e)

@@ -2,17 +2,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Request, Response
 
 from server.routers import service
 from server.schemas import CellOut, CellUpdate, HealthOut
 from server.service import CellService
 
 router = APIRouter(prefix="/api", tags=["cell"])
+# health/state/cell only read the latest snapshot (no I/O): async, so they answer on the event
+# loop without the hop to a worker thread that sync endpoints take
 
 
 @router.get("/health", response_model=HealthOut)
-def health(svc: CellService = Depends(service)):
+async def health(svc: CellService = Depends(service)):
     snap = svc.snapshot()
     alive = bool(getattr(svc.cell, "running", True))
     viewer = svc.viewer_port
@@ -23,12 +25,13 @@ def health(svc: CellService = Depends(service)):
 
 @router.get("/state", response_model=dict[str, Any],
             summary="The latest snapshot of the cell (robot state, program, fault, loop statistics)")
-def state(svc: CellService = Depends(service)):
-    return svc.snapshot()
+async def state(request: Request, svc: CellService = Depends(service)):
+    # the JSON the telemetry WebSockets already made for this snapshot; skips re-validation
+    return Response(request.app.state.json_cache.text(svc.snapshot(), None), media_type="application/json")
 
 
 @router.get("/cell", response_model=CellOut)
-def cell(svc: CellService = Depends(service)):
+async def cell(svc: CellService = Depends(service)):
     snap = svc.snapshot()
     return CellOut(mode=str(snap.get("mode", getattr(svc.cell, "mode", "?"))), loop=snap.get("loop") or {})
 
@@ -37,4 +40,4 @@ def cell(svc: CellService = Depends(service)):
 def set_cell(body: CellUpdate, svc: CellService = Depends(service)):
     svc.set_mode(body.mode)
     svc.invalidate_snapshot()
-    return cell(svc)
+    return CellOut(mode=svc.cell.mode, loop=svc.snapshot().get("loop") or {})

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import functools
+
 from fastapi import APIRouter, Depends, Response
 
 from server.routers import service
@@ -9,10 +11,15 @@ from server.service import CellService
 router = APIRouter(prefix="/api/skills", tags=["skills"])
 
 
+@functools.lru_cache(maxsize=256)
+def _schema(model) -> dict:
+    return model.model_json_schema()  # ~1 ms of pydantic work per model: once, not per request
+
+
 @router.get("", response_model=list[SkillOut])
 def list_skills(svc: CellService = Depends(service)):
     return [SkillOut(name=name, description=spec.description, scene_task=getattr(spec, "scene_task", None),
-                     parameters=spec.params_model.model_json_schema())
+                     parameters=_schema(spec.params_model))
             for name, spec in sorted(svc.skills().items())]
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from typing import Any
 
@@ -100,17 +101,17 @@ async def telemetry_ws(ws: WebSocket):
 
     async def sender():
         loop = asyncio.get_running_loop()
-        nxt = loop.time()
-        seq = 0
+        last = -1
         while True:
-            nxt += 1.0 / cfg[0]
-            delay = nxt - loop.time()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            else:
-                nxt = loop.time()  # we fell behind (slow client): drop the missed frames
+            # wake on a grid shared by all clients of the same rate, so they read the same
+            # snapshot and share its JSON; a client that fell behind (slow) skips to the next
+            # grid point, dropping the frames it missed
+            period = 1.0 / cfg[0]
+            now = loop.time()
+            k = max(last + 1, math.floor(now / period) + 1)  # timers may fire a hair early
+            last = k
+            await asyncio.sleep(max(0.0, k * period - now))
             text = cache.text(svc.snapshot(), cfg[1])
-            seq += 1
             await asyncio.wait_for(ws.send_text(text), SEND_TIMEOUT)
 
     await _run_both(ws, receiver(), sender())

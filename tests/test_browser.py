@@ -1,0 +1,166 @@
+"""The dashboard in headless Chromium (Debian's /usr/bin/chromium, SwiftShader WebGL).
+
+Functional tests load the dashboard with ?view=0: software WebGL in the 3D iframe takes most of
+the page's CPU on a 2-core machine, which only slows the form tests down. One test keeps the
+3D view and checks that the robot is drawn (viser draws 1.5–4.5 s after navigation there).
+Set RECONCELL_UPDATE_SCREENSHOT=1 to refresh docs/dashboard.png from that test.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from server.settings import Settings
+from server.testing import LiveServer, free_port, register_test_skills
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+DOCS_PNG = Path(__file__).resolve().parent.parent / "docs" / "dashboard.png"
+
+if not Path(CHROMIUM).exists():  # fail loudly: a missing browser must not pass as "skipped"
+    raise RuntimeError(f"{CHROMIUM} is missing: apt-get install -y chromium")
+
+sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory):
+    register_test_skills()
+    db = tmp_path_factory.mktemp("db") / "browser.db"
+    with LiveServer(Settings(port=free_port(), viser_port=free_port(), db_url=f"sqlite:///{db}")) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser, srv):
+    ctx = browser.new_context(viewport={"width": 1400, "height": 1100})
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    yield pg
+    ctx.close()
+    assert not errors, errors
+
+
+def open_dashboard(page, srv, view=False):
+    page.goto(f"{srv.url}/" + ("" if view else "?view=0"))
+    page.wait_for_selector("#skill-form input", timeout=20_000)
+    page.wait_for_function("document.getElementById('conn').textContent === 'live'", timeout=20_000)
+
+
+def test_dashboard_loads(page, srv):
+    open_dashboard(page, srv)
+    assert "test_hold" in page.locator("#skill-select").inner_text()
+    page.wait_for_function("document.getElementById('simtime').textContent !== '–'")
+    t0 = float(page.inner_text("#simtime"))
+    time.sleep(0.5)
+    assert float(page.inner_text("#simtime")) > t0  # telemetry is live
+    assert page.locator("#plots canvas").count() >= 5
+    assert page.inner_text("#prog-name").startswith("hold")
+
+
+def test_skill_started_from_its_form_shows_its_outcome(page, srv):
+    open_dashboard(page, srv)
+    page.select_option("#skill-select", "test_hold")
+    page.fill("#skill-form input[name=duration]", "0.3")
+    page.click("#run-btn")
+    page.wait_for_function("document.getElementById('skill-msg').textContent.includes('succeeded')", timeout=20_000)
+    msg = page.inner_text("#skill-msg")
+    assert msg.startswith("run ") and "succeeded in 0.3" in msg
+    run_id = msg.split()[1]
+    page.wait_for_function(f"[...document.querySelectorAll('#history tbody tr')].some("
+                           f"tr => tr.cells[0].textContent === '{run_id}' && tr.cells[2].textContent === 'succeeded')",
+                           timeout=10_000)
+    assert page.is_enabled("#run-btn") and not page.is_enabled("#abort-btn")
+
+
+def test_abort_from_the_dashboard(page, srv):
+    open_dashboard(page, srv)
+    page.select_option("#skill-select", "test_hold")
+    page.fill("#skill-form input[name=duration]", "20")
+    page.click("#run-btn")
+    page.wait_for_function("!document.getElementById('abort-btn').disabled", timeout=10_000)
+    page.click("#abort-btn")
+    page.wait_for_function("document.getElementById('skill-msg').textContent.includes('aborted')", timeout=20_000)
+
+
+def test_bad_parameter_shows_the_api_message(page, srv):
+    open_dashboard(page, srv)
+    page.select_option("#skill-select", "test_hold")
+    page.fill("#skill-form input[name=duration]", "99")
+    page.click("#run-btn")
+    page.wait_for_function("document.getElementById('skill-msg').textContent.includes('allowed range')",
+                           timeout=10_000)
+    assert "params.duration" in page.inner_text("#skill-msg")
+    assert "[0.05, 30.0]" in page.inner_text(".field-error[data-for=duration]")
+    assert "invalid" in page.get_attribute("#skill-form input[name=duration]", "class")
+
+
+def test_fault_panel(page, srv):
+    open_dashboard(page, srv)
+    page.select_option("#task", "insertion_A")
+    page.click("#reset-btn")
+    page.wait_for_function("document.getElementById('fault-msg').textContent.includes('reset to insertion_A')",
+                           timeout=20_000)
+    page.wait_for_function("document.getElementById('fixture').options.length > 0")
+    page.fill("#dx", "200")  # mm: beyond the ±50 mm the API allows
+    page.click("#perturb-btn")
+    page.wait_for_function("document.getElementById('fault-msg').classList.contains('error')", timeout=10_000)
+    assert "dx" in page.inner_text("#fault-msg") and "0.05" in page.inner_text("#fault-msg")
+    page.fill("#dx", "2")
+    page.click("#perturb-btn")
+    page.wait_for_function("document.getElementById('fault-msg').textContent.includes('peg_board moved')",
+                           timeout=20_000)
+    assert "peg_board moved by (2.0, 0.0) mm" in page.inner_text("#fault-list")
+    page.select_option("#task", "free")
+    page.click("#reset-btn")
+    page.wait_for_function("document.getElementById('fault-msg').textContent.includes('reset to free')",
+                           timeout=20_000)
+
+
+def _not_blank(png: bytes) -> tuple[bool, str]:
+    from PIL import Image
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
+    # the robot (light grey) over the table (brown): many colours, and a good share of table pixels
+    brown = ((img[..., 0] - img[..., 2]) > 40) & (img[..., 0] > 100)
+    grey = (np.abs(img[..., 0] - img[..., 2]) < 12) & (img[..., 0] > 150) & (img[..., 0] < 245)
+    colours = len(np.unique(img.reshape(-1, 3).astype(np.uint8), axis=0))
+    ok = brown.mean() > 0.05 and grey.mean() > 0.01 and colours > 200
+    return ok, f"table {brown.mean():.3f}, robot/grey {grey.mean():.3f}, colours {colours}"
+
+
+def test_3d_view_shows_the_robot(page, srv):
+    open_dashboard(page, srv, view=True)
+    frame = page.frame_locator("#viewer")
+    frame.locator("canvas").first.wait_for(timeout=20_000)
+    deadline = time.monotonic() + 30
+    while True:  # viser draws a few seconds after navigation with software WebGL
+        png = page.locator("#viewer").screenshot()
+        ok, why = _not_blank(png)
+        if ok or time.monotonic() > deadline:
+            break
+        time.sleep(1.0)
+    assert ok, why
+    if os.environ.get("RECONCELL_UPDATE_SCREENSHOT") == "1":
+        page.select_option("#skill-select", "test_hold")
+        page.fill("#skill-form input[name=duration]", "1.0")
+        page.click("#run-btn")
+        page.wait_for_function("document.getElementById('skill-msg').textContent.includes('succeeded')",
+                               timeout=30_000)
+        DOCS_PNG.parent.mkdir(exist_ok=True)
+        page.screenshot(path=str(DOCS_PNG), full_page=True)
