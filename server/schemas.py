@@ -170,9 +170,11 @@ class GuidancePose(Strict):
 
 
 class GuidanceInput(Strict):
-    """One operator input: a target pose for the hand, or a wrench to apply (not both)."""
+    """One operator input: a target pose for the hand, a wrench to apply, or ``release`` (drop
+    the target: free gravity-compensated guidance) — exactly one."""
 
     pose: GuidancePose | None = None
+    release: Literal[True] | None = None
     wrench: tuple[float, float, float, float, float, float] | None = Field(
         None, description="[fx, fy, fz (N, within ±50); mx, my, mz (Nm, within ±10)], base axes")
 
@@ -189,6 +191,6 @@ class GuidanceInput(Strict):
 
     @model_validator(mode="after")
     def _one_of(self):
-        if (self.pose is None) == (self.wrench is None):
-            raise ValueError("send exactly one of 'pose' or 'wrench'")
+        if sum(v is not None for v in (self.pose, self.wrench, self.release)) != 1:
+            raise ValueError("send exactly one of 'pose', 'wrench' or 'release'")
         return self

@@ -144,10 +144,14 @@ class CellService:
 
     # ---- skills & runs ------------------------------------------------------------------------
     def skills(self) -> dict:
-        return skill_registry()
+        """The registry's skills, plus guidance mode unless the registry has its own."""
+        from server.guidance import GuidanceSkill
+        reg = skill_registry()
+        return reg if "guidance" in reg else {**reg, "guidance": GuidanceSkill()}
 
     def validate_params(self, spec, params: dict) -> BaseModel:
         model: type[BaseModel] = spec.params_model
+        params = {**dict(getattr(spec, "preset", ())), **params}  # e.g. insertion_fsm: method=fsm
         unknown = sorted(set(params) - set(model.model_fields))
         if unknown:  # forbid unknown fields even when a skill's model would ignore them
             known = ", ".join(model.model_fields) or "none"
@@ -165,7 +169,8 @@ class CellService:
         if spec is None:
             raise ApiError(404, f"skill {skill_name!r} not found; known skills: {', '.join(sorted(skills)) or 'none'}")
         parsed = self.validate_params(spec, params)
-        task = getattr(spec, "scene_task", None)
+        # the scene may depend on the parameters (insertion: the object's peg and board)
+        task = spec.scene_for(parsed) if hasattr(spec, "scene_for") else getattr(spec, "scene_task", None)
         with self._lock:
             if self._active is not None:
                 raise conflict(f"run {self._active.run_id} ({self._active.skill}) is active; abort it or wait",
@@ -344,6 +349,11 @@ class CellService:
         why = "guidance program running" if active else (
             f"the running program is {name!r}" if name and prog.get("status") == "running" else "no program running")
         return {"active": active, "why": why, "program": name}
+
+    def send_guidance(self, inp) -> None:
+        """A validated GuidanceInput, translated for the guidance controller and forwarded."""
+        from server.guidance import to_program_input
+        self.send_input(to_program_input(inp))
 
     def send_input(self, payload: dict) -> None:
         """Forward operator input (guidance target pose or wrench) to the running program."""

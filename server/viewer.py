@@ -7,11 +7,10 @@ hand in guidance mode.
 
 How it moves: each body is a viser frame node whose position/wxyz is set directly from the
 snapshot's ``body_poses`` (the cell's MjData is never touched; the viewer compiles its own copy
-of the scene's MjModel only to read the geoms). Measured on this machine
-(2 cores, no client connected): setting position + wxyz of one frame costs ~75 µs, so the 11
-moving bodies cost ~0.8 ms per update. ViserUrdf.update_cfg does the same job through yourdfpy's
-forward kinematics and costs 1.5–3 ms per call (figure from the project brief; yourdfpy is not
-installed here to re-measure it), i.e. 2–4× more GIL time stolen from the 1 kHz loop.
+of the scene's MjModel only to read the geoms). Measured on this machine (2 shared cores, no
+client connected, 300 updates each): setting the 8 Panda link frames directly costs 0.4–0.8 ms
+per update; ViserUrdf.update_cfg on the same URDF (collision meshes, yourdfpy forward kinematics)
+costs 1.5–2.0 ms per call — 2–4× the GIL time taken from the 1 kHz loop, 30 times a second.
 """
 
 from __future__ import annotations
@@ -52,6 +51,7 @@ class Viewer:
         self._pending_scene = None
         self._bodies: dict[str, object] = {}  # movable body name -> frame handle
         self._dragging = False
+        self._last = None
         self.update_ms = 0.0  # last update's cost, for the benchmark and the logs
 
     # ---- life ---------------------------------------------------------------------------------
@@ -161,7 +161,10 @@ class Viewer:
                     scene, self._pending_scene = self._pending_scene, None
                 if scene is not None:
                     self._build_scene(scene)
-                self.update(self.svc.snapshot())
+                snap = self.svc.snapshot()
+                if snap is not self._last or scene is not None:  # paused cell: nothing to send
+                    self._last = snap
+                    self.update(snap)
             except Exception:  # the view must never take the server down; log and keep going
                 log.exception("viewer update")
             delay = nxt - time.monotonic()
@@ -225,6 +228,6 @@ class Viewer:
         try:  # the same validation as /ws/guidance: the gizmo can be dragged off the workspace
             inp = GuidanceInput.model_validate({"pose": {"position": [float(x) for x in self.hand.position],
                                                          "wxyz": [float(x) for x in self.hand.wxyz]}})
-            self.svc.send_input(inp.model_dump(exclude_none=True, mode="json"))
+            self.svc.send_guidance(inp)
         except ValueError as e:  # pydantic's ValidationError and the cell's CommandError
             log.warning("guidance input refused: %s", e)

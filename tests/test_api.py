@@ -315,3 +315,52 @@ def test_static_files_stay_inside_web(client):
                  "/vendor/left-pad/index.js", "/static//etc/passwd"):
         r = client.get(path, follow_redirects=True)
         assert r.status_code == 404, (path, r.status_code)
+
+
+def test_real_skills_are_offered_and_run(client):
+    skills = {s["name"]: s for s in client.get("/api/skills").json()}
+    assert {"insertion", "guidance"} <= set(skills)
+    props = skills["insertion"]["parameters"]["properties"]
+    assert props["object"]["enum"] == ["A", "B", "C", "D"] if "enum" in props["object"] else True
+    r = client.post("/api/skills/insertion/runs", json={"params": {"object": "B", "a_z": 99}})
+    assert r.status_code == 422 and "params.a_z" in r.json()["message"] and "[0.0, 30.0]" in r.json()["message"]
+    r = client.post("/api/skills/insertion/runs", json={"params": {"object": "B"}})
+    assert r.status_code == 202, r.text
+    run = r.json()
+    assert run["scene_task"] == "insertion_B"
+    assert client.get("/api/faults").json()["scene"]["task"] == "insertion_B"  # the skill's scene was set up
+    wait_status(client, run["id"], {"running"} | FINAL)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:  # the behavior tree reports its active node while running
+        info = client.get("/api/state").json()["program"]["info"]
+        if info.get("bt_node"):
+            break
+        time.sleep(0.05)
+    assert info.get("bt_node"), info
+    done = client.post(f"/api/runs/{run['id']}/abort").json()
+    assert done["status"] in FINAL
+    assert client.post("/api/faults", json={"kind": "reset", "task": "free"}).status_code == 201
+
+
+def test_guidance_mode_follows_the_operator(srv, client):
+    r = client.post("/api/skills/guidance/runs", json={"params": {"max_speed": 0.2}})
+    assert r.status_code == 202, r.text
+    run_id = r.json()["id"]
+    wait_status(client, run_id, {"running"})
+    p0 = np.array(client.get("/api/state").json()["p_tcp"])
+    target = p0 + [0.0, 0.05, -0.03]
+
+    async def guide():
+        async with websockets.connect(f"{srv.ws_url}/ws/guidance") as ws:
+            for _ in range(100):  # a hand held at the target for 1 s, at 100 Hz
+                await ws.send(json.dumps({"pose": {"position": target.tolist(), "wxyz": [0, 1, 0, 0]}}))
+                m = json.loads(await ws.recv())
+                assert m.get("ok"), m
+                await asyncio.sleep(0.01)
+            await ws.send(json.dumps({"release": True}))
+            assert json.loads(await ws.recv()).get("ok")
+
+    asyncio.run(guide())
+    p1 = np.array(client.get("/api/state").json()["p_tcp"])
+    assert np.linalg.norm(p1 - target) < 0.5 * np.linalg.norm(p0 - target), (p0, p1, target)
+    assert client.post(f"/api/runs/{run_id}/abort").json()["status"] == "aborted"

@@ -179,8 +179,8 @@ async function inject(body) {
   say(msg, "applying…");
   try {
     await api("POST", "/api/faults", body);
-    say(msg, body.kind === "reset" ? `scene reset to ${body.task}` : `${body.fixture} moved`, "ok");
     await loadFaults();
+    say(msg, body.kind === "reset" ? `scene reset to ${body.task}` : `${body.fixture} moved`, "ok");
   } catch (e) { say(msg, e.message, "error"); }
 }
 

@@ -144,7 +144,7 @@ async def guidance_ws(ws: WebSocket):
                 await ws.send_json({"error": f"the robot is not in guidance mode ({mode['why']})"})
                 continue
             try:
-                svc.send_input(inp.model_dump(exclude_none=True, mode="json"))
+                svc.send_guidance(inp)
             except ValueError as e:  # CommandError: the cell refused it
                 await ws.send_json({"error": f"the cell refused the input: {e}"})
                 continue

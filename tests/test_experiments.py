@@ -1,0 +1,108 @@
+"""The experiments harness (core/experiments): tiny runs write well-formed reports; sampling is
+seeded and stays inside the skills' bounds."""
+
+import json
+
+import pytest
+
+from core.experiments import EXPERIMENTS, get_experiment, main
+from core.experiments.sampling import (TABLE_I, bounds, field_bounds, gaussian_samples, sample_table_i,
+                                       uniform_offsets)
+from core.experiments.trial import TrialSpec, run_trial
+from core.skills.insertion_params import InsertionParams
+from core.skills.registry import SKILLS
+
+
+def _png_ok(path):
+    data = path.read_bytes()
+    return data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
+
+
+def test_table_i_samples_are_seeded_and_inside_bounds():
+    a, b = sample_table_i(50, seed=7), sample_table_i(50, seed=7)
+    assert a == b and a != sample_table_i(50, seed=8)
+    for s in a:
+        assert set(s) == set(TABLE_I)
+        for k, v in s.items():
+            lo, hi = bounds(k)
+            assert lo <= v <= hi, (k, v)
+        InsertionParams(**s)  # valid as a whole
+    # wide σ: clipping to the box (A.1 eq. 10) must hold even far from the centre
+    c = InsertionParams().model_dump()
+    wide = gaussian_samples(InsertionParams, {k: c[k] for k in TABLE_I}, {k: 100.0 for k in TABLE_I}, 30, seed=1)
+    assert any(s["a_rz"] == bounds("a_rz")[1] for s in wide)
+    assert all(bounds(k)[0] <= s[k] <= bounds(k)[1] for s in wide for k in TABLE_I)
+
+
+@pytest.mark.parametrize("skill,keys", [("levering", ("f_d", "B", "omega")),
+                                        ("unscrewing", ("f_d", "S_t", "delta_c"))])
+def test_task_parameter_samples_inside_the_skill_bounds(skill, keys):
+    if skill not in SKILLS:
+        pytest.skip(f"{skill} not in the registry yet")
+    model = SKILLS[skill].params_model
+    base = model().model_dump()
+    s1 = gaussian_samples(model, {k: base[k] for k in keys}, {k: 0.5 * abs(base[k]) for k in keys}, 40, seed=3)
+    assert s1 == gaussian_samples(model, {k: base[k] for k in keys}, {k: 0.5 * abs(base[k]) for k in keys}, 40, seed=3)
+    for s in s1:
+        for k in keys:
+            lo, hi = field_bounds(model, k)
+            assert lo <= s[k] <= hi
+    offs = uniform_offsets(10, 0.003, seed=5)
+    assert offs == uniform_offsets(10, 0.003, seed=5)
+    assert all(abs(v) <= 0.003 for o in offs for v in o)
+
+
+def test_unknown_experiment_is_refused():
+    with pytest.raises(ValueError, match="known"):
+        get_experiment("nope")
+    assert set(EXPERIMENTS) == {"bt-vs-fsm", "wiping", "levering", "unscrewing"}
+
+
+def test_trial_records_a_decimated_trace_and_a_json_safe_result():
+    r = run_trial(TrialSpec("insertion", {"t_max": 0.5}, trace_every=10, smooth=("F_r",)))
+    assert r["outcome"] == "failed" and r["failure_reason"] == "timeout"
+    json.dumps(r)  # no NaN/inf, no numpy
+    tr = r["trace"]
+    assert "v_lin_norm" in tr["columns"] and 45 <= len(tr["rows"]) <= 55
+    assert r["real_time_factor"] > 0 and r["sim_time"] >= 0.5
+
+
+def test_bt_vs_fsm_tiny_run_writes_md_json_png(tmp_path):
+    from core.experiments.bt_vs_fsm import run
+    rep = run(trials=2, workers=1, out_dir=tmp_path, t_max=1.0, checks=False)
+    assert {(r["index"], r["method"]) for r in rep["trials"]} == {(0, "bt"), (0, "fsm"), (1, "bt"), (1, "fsm")}
+    # both methods ran on the same sampled parameters
+    by = {(r["index"], r["method"]): r["params"] for r in rep["trials"]}
+    assert all(by[(i, "bt")][k] == by[(i, "fsm")][k] for i in (0, 1) for k in TABLE_I)
+    data = json.loads((tmp_path / "bt-vs-fsm.json").read_text())
+    assert data["summary"]["bt"]["trials"] == 2 and data["paper"]["bt_success"] == 0.30
+    assert data["samples"] == rep["samples"]
+    md = (tmp_path / "bt-vs-fsm.md").read_text()
+    for s in ("success rate", "30 %", "−8.9 %", "0.1 mm", "time step", "friction", "mjSOL_NEWTON", "real-time factor"):
+        assert s in md, s
+    assert _png_ok(tmp_path / "bt-vs-fsm.png")
+
+
+def test_same_seed_same_report(tmp_path):
+    from core.experiments.bt_vs_fsm import run
+    a = run(trials=1, workers=1, out_dir=tmp_path / "a", t_max=0.5, checks=False)
+    b = run(trials=1, workers=1, out_dir=tmp_path / "b", t_max=0.5, checks=False)
+    keys = ("outcome", "failure_reason", "t_exe", "max_force", "energy", "d_final")
+    assert [{k: r[k] for k in keys} for r in a["trials"]] == [{k: r[k] for k in keys} for r in b["trials"]]
+
+
+def test_cli_entry_runs_a_constrained_experiment(tmp_path):
+    if "levering" not in SKILLS:
+        pytest.skip("levering not in the registry yet")
+    # the nominal run and one randomised trial: the figures and tables must still be written
+    class Args:
+        name, trials, workers, out_dir = "levering", 1, 2, str(tmp_path)
+
+    assert main(Args()) == 0
+    data = json.loads((tmp_path / "levering.json").read_text())
+    assert len(data["trials"]) == 2 and data["trials"][0]["label"] == "nominal"
+    assert data["trials"][0]["w_norm_max"] is not None
+    md = (tmp_path / "levering.md").read_text()
+    assert "angular-velocity" in md and "real-time factor" in md
+    for f in data["figures"]:
+        assert _png_ok(tmp_path / f)
