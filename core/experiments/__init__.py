@@ -13,6 +13,9 @@ Experiments (see each module's docstring):
 - ``levering``   (constrained.py) A.3 §IV: levering a lid, randomised trials
 - ``unscrewing`` (constrained.py) A.3 §IV: push-to-start unscrewing, randomised trials
 
+(tactile.py is an earlier draft of the last three by the skills helper, superseded by
+wiping.py and constrained.py and not wired to the CLI.)
+
 Trials run in worker processes (``--workers``), each on a fresh headless Simulator; all random
 choices come from a fixed seed per experiment, so a report is reproducible.
 """
@@ -53,12 +56,3 @@ def main(args) -> int:
     run(trials=trials, workers=workers, out_dir=out)
     return 0
 
-
-def _tactile(skill):
-    def run(**kw):
-        from core.experiments.tactile import run as run_tactile
-        return run_tactile(skill, **kw)
-    return run
-
-
-EXPERIMENTS.update({s: _tactile(s) for s in ("wiping", "levering", "unscrewing")})

@@ -1,34 +1,62 @@
-"""BT vs FSM insertion (A.1 §III-A): object A, n trials with parameters sampled around Table I,
-both methods on the same samples, in parallel processes. Writes reports/bt-vs-fsm.{md,json,png}.
+"""BT vs FSM insertion (A.1 §III-A): object A, trials with parameters sampled around Table I,
+both methods on the same samples. Writes reports/bt-vs-fsm.{md,json} and PNG figures.
 
-The paper: success 30 % (BT) vs 21 % (FSM), −8.9 % execution time on completed trials.
+The paper: 100 trials, "parameters sampled from a Gaussian distribution, generated based on
+successful samples obtained when using the baseline"; success 30 % (BT) vs 21 % (FSM); −8.9 %
+execution time on completed trials.
+
+What is sampled here: the 18 Table I parameters from N(centre, σ²), clipped to the parameter
+bounds of InsertionParams (A.1 eq. 10). σ = 0.3·|v| for stiffnesses, amplitudes and
+frequencies, 0.5 rad for phases (chosen before seeing any result; the paper's distribution is
+not published). Centre: Table I, except a_rz = 0.5 N·m instead of 3.228 N·m: with Table I exactly
+both methods time out in this simulation (the rigidly held box twists against the walls of its
+0.1 mm hole and only creeps, tests/test_skills_insertion.py), so Table I is not a point where
+the *simulated* baseline succeeds, which is what the paper's distribution was built around.
+The report runs Table I itself as a check and says what happened.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import time
-from multiprocessing import get_context
+import sys
 from pathlib import Path
 
-import numpy as np
+from core.experiments import REPORTS_DIR
+from core.experiments.pool import run_trials
+from core.experiments.report import (clearance_md, fmt, mcnemar_exact, provenance, settings_md,
+                                     sim_settings, stats, wilson, write)
+from core.experiments.sampling import TABLE_I, sample_table_i, table_i_sigma
+from core.experiments.trial import TrialSpec
 
-from core.experiments.sampling import TABLE_I, sample_table_i
+NAME = "bt-vs-fsm"
+SEED = 20240513  # fixed: the samples, hence the report, are reproducible
+PAPER_TRIALS = 100
+T_MAX = 15.0  # s per trial (the paper gives none); the nominal trial completes in ≈ 7 s
+REL_SIGMA, PHASE_SIGMA = 0.3, 0.5
+CENTER_OVERRIDE = {"a_rz": 0.5}  # N·m, see the module docstring
+PAPER = {"bt_success": 0.30, "fsm_success": 0.21, "time_change": -0.089}
+METHODS = ("bt", "fsm")
 
 
-def _trial(job: tuple[int, str, dict, float]) -> dict:
-    i, method, params, t_max = job
-    from core.skills.runner import simulate
-    _, r = simulate("insertion", {**params, "method": method, "object": "A", "t_max": t_max})
-    return {"trial": i, "method": method, "outcome": r["outcome"], "failure_reason": r["failure_reason"],
-            "t_exe": r["t_exe"], "depth": r["depth"], "max_force_filtered": r["max_force_filtered"],
-            "d_mean": r["d_mean"], "energy": r["energy"], "rtf": r["real_time_factor"],
-            "sim_time": r["sim_time"], "wall_time": r["wall_time"]}
+def make_specs(samples: list[dict], t_max: float) -> list[TrialSpec]:
+    return [TrialSpec("insertion", {**s, "object": "A", "method": m, "t_max": t_max}, index=i, label=m)
+            for i, s in enumerate(samples) for m in METHODS]
+
+
+def check_specs(t_max: float, out_dir: Path) -> list[TrialSpec]:
+    """Table I itself and the sampling centre, both methods; the centre with A.1 Fig. 3 plots."""
+    out = []
+    for m in METHODS:
+        out.append(TrialSpec("insertion", {"object": "A", "method": m, "t_max": t_max}, index=-1,
+                             label=f"table_i_{m}"))
+        out.append(TrialSpec("insertion", {**CENTER_OVERRIDE, "object": "A", "method": m, "t_max": t_max},
+                             index=-1, label=f"centre_{m}",
+                             plot_path=str(out_dir / f"{NAME}_fig3_{m}.png")))
+    return out
 
 
 def summarise(rows: list[dict], n: int) -> dict:
-    by = {m: {r["trial"]: r for r in rows if r["method"] == m} for m in ("bt", "fsm")}
+    by = {m: {r["index"]: r for r in rows if r["label"] == m} for m in METHODS}
     out: dict = {}
     for m, d in by.items():
         ok = [r for r in d.values() if r["outcome"] == "succeeded"]
@@ -36,33 +64,47 @@ def summarise(rows: list[dict], n: int) -> dict:
         for r in d.values():
             if r["outcome"] != "succeeded":
                 reasons[r["failure_reason"]] = reasons.get(r["failure_reason"], 0) + 1
+        lo, hi = wilson(len(ok), len(d))
         out[m] = {"trials": len(d), "succeeded": len(ok), "success_rate": len(ok) / max(len(d), 1),
-                  "t_exe_mean_completed": float(np.mean([r["t_exe"] for r in ok])) if ok else None,
+                  "success_ci95": [lo, hi],
+                  "t_exe_completed": stats(r["t_exe"] for r in ok),
+                  "t_insert_completed": stats(r["t_exe"] - r["t_contact"] for r in ok
+                                              if r.get("t_contact") is not None),
+                  "max_force_filtered_completed": stats(r["max_force_filtered"] for r in ok),
                   "failure_reasons": reasons}
-    both = [i for i in range(n) if by["bt"].get(i, {}).get("outcome") == "succeeded"
-            and by["fsm"].get(i, {}).get("outcome") == "succeeded"]
+    s = {m: {i for i, r in by[m].items() if r["outcome"] == "succeeded"} for m in METHODS}
+    idx = set(by["bt"]) & set(by["fsm"])
+    both, only_bt, only_fsm = s["bt"] & s["fsm"], s["bt"] - s["fsm"], s["fsm"] - s["bt"]
+    out["pairs"] = {"both": len(both), "only_bt": len(only_bt), "only_fsm": len(only_fsm),
+                    "neither": len(idx - s["bt"] - s["fsm"]),
+                    "mcnemar_p": mcnemar_exact(len(only_bt), len(only_fsm))}
     if both:
-        tb = np.array([by["bt"][i]["t_exe"] for i in both])
-        tf = np.array([by["fsm"][i]["t_exe"] for i in both])
-        out["paired"] = {"trials_completed_by_both": len(both), "t_exe_bt_mean": float(tb.mean()),
-                         "t_exe_fsm_mean": float(tf.mean()),
-                         "time_change_bt_vs_fsm": float(tb.mean() / tf.mean() - 1.0)}
-    a, b = out["bt"]["t_exe_mean_completed"], out["fsm"]["t_exe_mean_completed"]
-    if a and b:
-        out["time_change_completed"] = a / b - 1.0
+        tb = stats(by["bt"][i]["t_exe"] for i in both)
+        tf = stats(by["fsm"][i]["t_exe"] for i in both)
+        faster = sum(by["bt"][i]["t_exe"] < by["fsm"][i]["t_exe"] for i in both)
+        out["pairs"].update(t_exe_bt_mean=tb["mean"], t_exe_fsm_mean=tf["mean"],
+                            time_change=tb["mean"] / tf["mean"] - 1.0, bt_faster_count=faster)
+    a, b = out["bt"]["t_exe_completed"]["mean"], out["fsm"]["t_exe_completed"]["mean"]
+    out["time_change_completed"] = a / b - 1.0 if a and b else None
     return out
 
 
-def _figure(rows: list[dict], summary: dict, path: Path) -> None:
+def _figure(rows: list[dict], s: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    rates = [100 * summary[m]["success_rate"] for m in ("bt", "fsm")]
-    ax[0].bar(["BT (ours, sim)", "FSM (sim)", "BT paper", "FSM paper"], rates + [30, 21],
-              color=["C0", "C1", "lightsteelblue", "navajowhite"])
+
+    by = {m: {r["index"]: r for r in rows if r["label"] == m} for m in METHODS}
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
+    rates = [100 * s[m]["success_rate"] for m in METHODS]
+    err = [[100 * (s[m]["success_rate"] - s[m]["success_ci95"][0]) for m in METHODS],
+           [100 * (s[m]["success_ci95"][1] - s[m]["success_rate"]) for m in METHODS]]
+    ax[0].bar([0, 1], rates, yerr=err, capsize=4, color=["C0", "C1"], label="simulation (95 % CI)")
+    ax[0].bar([2, 3], [100 * PAPER["bt_success"], 100 * PAPER["fsm_success"]],
+              color=["lightsteelblue", "navajowhite"], label="paper (A.1 §III-A)")
+    ax[0].set_xticks([0, 1, 2, 3], ["BT sim", "FSM sim", "BT paper", "FSM paper"])
     ax[0].set_ylabel("success rate [%]")
-    by = {m: {r["trial"]: r for r in rows if r["method"] == m} for m in ("bt", "fsm")}
+    ax[0].legend(fontsize=8)
     for m, c in (("bt", "C0"), ("fsm", "C1")):
         ok = [r["t_exe"] for r in by[m].values() if r["outcome"] == "succeeded"]
         if ok:
@@ -70,78 +112,131 @@ def _figure(rows: list[dict], summary: dict, path: Path) -> None:
     ax[1].set_xlabel("execution time of completed trials [s]")
     ax[1].set_ylabel("trials")
     if ax[1].get_legend_handles_labels()[0]:
-        ax[1].legend()
-    fig.suptitle("Object A, parameters sampled around A.1 Table I, same samples for both methods")
+        ax[1].legend(fontsize=8)
+    both = [i for i in by["bt"] if i in by["fsm"] and by["bt"][i]["outcome"] == "succeeded"
+            and by["fsm"][i]["outcome"] == "succeeded"]
+    if both:
+        x = [by["fsm"][i]["t_exe"] for i in both]
+        y = [by["bt"][i]["t_exe"] for i in both]
+        ax[2].scatter(x, y, s=12)
+        lim = [min(x + y) * 0.95, max(x + y) * 1.05]
+        ax[2].plot(lim, lim, "k--", lw=0.8, label="equal time")
+        ax[2].legend(fontsize=8)
+    ax[2].set_xlabel("FSM t_exe [s]")
+    ax[2].set_ylabel("BT t_exe [s]")
+    ax[2].set_title("samples completed by both", fontsize=9)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle("Object A, parameters sampled around A.1 Table I (a_rz centre 0.5 N·m), same samples for both methods",
+                 fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def run(n_trials: int = 100, processes: int = 2, seed: int = 0, t_max: float = 20.0,
-        out_dir: str | os.PathLike = "reports", rel_sigma: float = 0.3, phase_sigma: float = 0.5,
-        name: str = "bt-vs-fsm") -> dict:
-    samples = sample_table_i(n_trials, seed, rel_sigma, phase_sigma)
-    jobs = [(i, m, s, t_max) for i, s in enumerate(samples) for m in ("bt", "fsm")]
-    t0 = time.perf_counter()
-    if processes > 1:
-        with get_context("spawn").Pool(processes) as pool:
-            rows = pool.map(_trial, jobs, chunksize=1)
-    else:
-        rows = [_trial(j) for j in jobs]
-    wall = time.perf_counter() - t0
-    summary = summarise(rows, n_trials)
-    settings = {"object": "A", "n_trials": n_trials, "seed": seed, "t_max_s": t_max,
-                "sampling": f"N(Table I, ({rel_sigma}·|v|)²), phases N(φ, {phase_sigma}² rad²), clipped to bounds",
-                "sampled": list(TABLE_I), "processes": processes, "wall_time_s": wall,
-                "clearance_mm": 0.1, "force_limit_N": 40.0, "search_stop_N": 10.0,
-                "force_limit_filter": "Blackman N=50 (eq. 6) on |F|"}
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    report = {"settings": settings, "summary": summary, "samples": samples, "trials": rows}
-    (out / f"{name}.json").write_text(json.dumps(report, indent=1))
-    _figure(rows, summary, out / f"{name}.png")
-    (out / f"{name}.md").write_text(_markdown(settings, summary, name))
-    return report
-
-
-def _pct(x):
+def _pct(x) -> str:
     return "–" if x is None else f"{100 * x:+.1f} %"
 
 
-def _markdown(settings: dict, s: dict, name: str) -> str:
-    bt, fsm = s["bt"], s["fsm"]
-    lines = [
-        "# BT vs FSM insertion, object A (A.1 §III-A), in simulation", "",
-        f"{settings['n_trials']} parameter samples (seed {settings['seed']}), "
-        f"{settings['sampling']}; both methods run on every sample. Timeout {settings['t_max_s']} s; "
-        f"clearance {settings['clearance_mm']} mm per side (not scaled); force limit "
-        f"{settings['force_limit_N']} N on the eq. 6-filtered |F|; stop at {settings['search_stop_N']} N "
-        "axial while searching (A.4 §3.2). Wall time "
-        f"{settings['wall_time_s']:.0f} s on {settings['processes']} processes.", "",
-        "| | BT (sim) | FSM (sim) | paper BT | paper FSM |", "|---|---|---|---|---|",
-        f"| success rate | {100 * bt['success_rate']:.0f} % ({bt['succeeded']}/{bt['trials']}) | "
-        f"{100 * fsm['success_rate']:.0f} % ({fsm['succeeded']}/{fsm['trials']}) | 30 % | 21 % |",
-        f"| mean t_exe, completed trials | {bt['t_exe_mean_completed'] or float('nan'):.2f} s | "
-        f"{fsm['t_exe_mean_completed'] or float('nan'):.2f} s | | |",
-        f"| time change BT vs FSM, completed trials | {_pct(s.get('time_change_completed'))} | | −8.9 % | |",
-    ]
-    if "paired" in s:
-        p = s["paired"]
-        lines.append(f"| time change on trials both completed (n={p['trials_completed_by_both']}) | "
-                     f"{_pct(p['time_change_bt_vs_fsm'])} | | | |")
-    lines += ["", f"Failure reasons: BT {bt['failure_reasons']}, FSM {fsm['failure_reasons']}.", "",
-              f"![success and times]({name}.png)", ""]
-    return "\n".join(lines)
+def _rate(m: dict) -> str:
+    lo, hi = m["success_ci95"]
+    return f"{100 * m['success_rate']:.0f} % ({m['succeeded']}/{m['trials']}; 95 % CI {100 * lo:.0f}–{100 * hi:.0f} %)"
 
 
-if __name__ == "__main__":
-    import argparse
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--trials", type=int, default=100)
-    ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--t-max", type=float, default=20.0)
-    ap.add_argument("--out", default="reports")
-    a = ap.parse_args()
-    rep = run(a.trials, a.processes, a.seed, a.t_max, a.out)
-    print(json.dumps(rep["summary"], indent=1))
+def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], timing: dict,
+              settings: dict) -> list[str]:
+    bt, fsm, pr = s["bt"], s["fsm"], s["pairs"]
+    L = ["# BT vs FSM insertion, object A (A.1 §III-A), in simulation", ""]
+    L += provenance(NAME, n, workers, SEED, timing) + [""]
+    L += ["## Result next to the paper", "",
+          "| | BT (sim) | FSM (sim) | BT (paper) | FSM (paper) |", "|---|---|---|---|---|",
+          f"| success rate | {_rate(bt)} | {_rate(fsm)} | 30 % | 21 % |",
+          f"| mean t_exe of completed trials (± sd) | {fmt(bt['t_exe_completed']['mean'])} ± "
+          f"{fmt(bt['t_exe_completed']['sd'])} s | {fmt(fsm['t_exe_completed']['mean'])} ± "
+          f"{fmt(fsm['t_exe_completed']['sd'])} s | – | – |",
+          f"| time change BT vs FSM, completed trials (means) | {_pct(s['time_change_completed'])} | | −8.9 % | |"]
+    if "time_change" in pr:
+        L.append(f"| time change BT vs FSM on the {pr['both']} samples both completed | "
+                 f"{_pct(pr['time_change'])} (BT faster on {pr['bt_faster_count']}/{pr['both']}) | | – | |")
+    L += [f"| mean insertion phase (t_exe − t_contact), completed | {fmt(bt['t_insert_completed']['mean'])} s | "
+          f"{fmt(fsm['t_insert_completed']['mean'])} s | – | – |",
+          f"| mean filtered peak force, completed | {fmt(bt['max_force_filtered_completed']['mean'], '.1f')} N | "
+          f"{fmt(fsm['max_force_filtered_completed']['mean'], '.1f')} N | – | – |",
+          f"| failures by reason | {bt['failure_reasons'] or '–'} | {fsm['failure_reasons'] or '–'} | – | – |",
+          "",
+          f"Paired outcomes over the {n} samples: both succeeded {pr['both']}, only BT {pr['only_bt']}, "
+          f"only FSM {pr['only_fsm']}, neither {pr['neither']}; exact McNemar p = {pr['mcnemar_p']:.3g} "
+          "(BT and FSM differ only after the first Aligned estimate, so most samples end the same way).",
+          ""]
+    L += ["## What this says, honestly", ""]
+    d_bt, d_fsm = bt["success_rate"], fsm["success_rate"]
+    order = "higher than" if d_bt > d_fsm else ("equal to" if d_bt == d_fsm else "lower than")
+    L.append(f"- Success: the BT's rate is {order} the FSM's here (paper: higher, 30 % vs 21 %). "
+             f"{'The difference is not statistically significant at this sample size' if pr['mcnemar_p'] > 0.05 else 'The paired difference is significant (McNemar p < 0.05)'}.")
+    tc = pr.get("time_change")
+    if tc is not None:
+        L.append(f"- Time: on samples both completed the BT is {abs(100 * tc):.1f} % "
+                 f"{'faster' if tc < 0 else 'slower'} (paper: 8.9 % faster on completed trials).")
+    L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
+          "distribution (built from the real baseline's successes) is not published, ours is "
+          f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "
+          "success rate depends mostly on that spread. Only the paired BT-vs-FSM comparison on the "
+          "same samples is meaningful.",
+          "- The centre is Table I with a_rz = 0.5 N·m instead of 3.228 N·m. Checks of the unsampled "
+          "points (same timeout):", ""]
+    L += ["| check | method | outcome | t_exe | depth reached |", "|---|---|---|---|---|"]
+    for r in checks:
+        what = "Table I exactly" if r["label"].startswith("table_i") else "sampling centre (a_rz = 0.5)"
+        why = f" ({r['failure_reason']})" if r.get("failure_reason") else ""
+        L.append(f"| {what} | {r['params']['method']} | {r['outcome']}{why} | {fmt(r['t_exe'])} s | "
+                 f"{fmt(1e3 * r['depth'] if r.get('depth') is not None else None, '.1f')} of "
+                 f"{1e3 * r['depth_goal']:.0f} mm |")
+    L += ["",
+          "- Contacts are rigid-body MuJoCo contacts made stiff for tight fits (SPEC §6); the real "
+          "peg, gripper and F/T compliance and the real robot's joint friction are not modelled, "
+          "and the 10 N search stop, force limit and completion depth are this project's "
+          "(models/parts.py, core/skills/insertion_params.py).", ""]
+    L += ["## Settings", "",
+          f"Object A, {n} samples × 2 methods, timeout {t_max:g} s per trial, force limit 40 N on the "
+          "eq. 6-filtered |F|, 10 N axial stop while searching outside the hole (A.4 §3.2), success = "
+          "40 mm deep in the 45 mm hole. Sampled: " + ", ".join(TABLE_I) + ". Every other parameter "
+          "at its default (core/skills/insertion_params.py).", ""]
+    L += clearance_md(("A",)) + [""] + settings_md(settings) + [""]
+    L += ["## Figures", "", f"![success and times]({NAME}.png)", "",
+          "A.1 Fig. 3 style, the sampling centre, BT and FSM:", "",
+          f"![BT]({NAME}_fig3_bt.png) ![FSM]({NAME}_fig3_fsm.png)", ""]
+    return L
+
+
+def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR, *,
+        t_max: float = T_MAX, checks: bool = True, seed: int = SEED,
+        n_trials: int | None = None, processes: int | None = None) -> dict:
+    """Run the experiment, write the report; returns the report dict.
+    (``n_trials``/``processes`` are accepted as older names of ``trials``/``workers``.)"""
+    n = trials if trials is not None else (n_trials if n_trials is not None else PAPER_TRIALS)
+    workers = processes if processes is not None else workers
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    from core.skills.insertion_params import InsertionParams
+    centre = {**{k: getattr(InsertionParams(), k) for k in TABLE_I}, **CENTER_OVERRIDE}
+    samples = sample_table_i(n, seed, REL_SIGMA, PHASE_SIGMA, center=centre)
+    specs = make_specs(samples, t_max) + (check_specs(t_max, out) if checks else [])
+    print(f"{NAME}: {n} samples × 2 methods{' + 4 checks' if checks else ''}, {workers} worker(s)",
+          file=sys.stderr)
+    batch = run_trials(specs, workers)
+    rows = [r for r in batch.results if r["index"] >= 0]
+    chk = [r for r in batch.results if r["index"] < 0]
+    s = summarise(rows, n)
+    timing = batch.timing()
+    settings = sim_settings("insertion_A")
+    _figure(rows, s, out / f"{NAME}.png")
+    report = {"experiment": NAME, "seed": seed, "trials": rows, "checks": chk, "summary": s, "paper": PAPER,
+              "sampling": {"centre": centre, "sigma": table_i_sigma(centre, REL_SIGMA, PHASE_SIGMA),
+                           "clip": "InsertionParams bounds (A.1 eq. 10)"},
+              "samples": samples, "t_max_s": t_max, "timing": timing, "sim_settings": settings}
+    write(out, NAME, _markdown(n, workers, t_max, s, chk, timing, settings), report)
+    print(f"{NAME}: success BT {100 * s['bt']['success_rate']:.0f} % vs FSM {100 * s['fsm']['success_rate']:.0f} % "
+          f"(paper 30 % vs 21 %), time change on completed {_pct(s['time_change_completed'])} (paper −8.9 %); "
+          f"real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
+          f"wrote {out / NAME}.md")
+    return report

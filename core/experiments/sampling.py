@@ -52,3 +52,31 @@ def uniform_offsets(n: int, half_range: float, seed: int) -> list[tuple[float, f
     """``n`` fixture offsets (dx, dy) uniform in [−half_range, half_range]² m."""
     rng = np.random.default_rng(seed)
     return [(float(a), float(b)) for a, b in rng.uniform(-half_range, half_range, size=(n, 2))]
+
+
+# ---- insertion (A.1 Table I) ----------------------------------------------------------------
+#: the parameters of A.1 Table I that the bt-vs-fsm experiment samples
+TABLE_I = ("K_xyz", "K_r", "a_x", "a_y", "a_z", "a_rx", "a_ry", "a_rz", "phi_x", "phi_y", "phi_rx",
+           "phi_ry", "phi_rz", "f_x", "f_y", "f_rx", "f_ry", "f_rz")
+
+
+def bounds(name: str) -> tuple[float, float]:
+    """Bounds of an insertion parameter (InsertionParams)."""
+    from core.skills.insertion_params import InsertionParams
+    return field_bounds(InsertionParams, name)
+
+
+def table_i_sigma(center: Mapping[str, float], rel_sigma: float = 0.3, phase_sigma: float = 0.5) -> dict:
+    """σ per Table I parameter: rel_sigma·|v| for stiffnesses, amplitudes and frequencies,
+    phase_sigma rad for phases."""
+    return {k: phase_sigma if k.startswith("phi") else rel_sigma * abs(center[k]) for k in TABLE_I}
+
+
+def sample_table_i(n: int, seed: int, rel_sigma: float = 0.3, phase_sigma: float = 0.5,
+                   center: Mapping[str, float] | None = None) -> list[dict]:
+    """``n`` sets of the Table I parameters drawn around ``center`` (default: Table I itself,
+    the InsertionParams defaults) with :func:`table_i_sigma`, clipped to the bounds (eq. 10)."""
+    from core.skills.insertion_params import InsertionParams
+    base = InsertionParams().model_dump()
+    c = {k: float((center or {}).get(k, base[k])) for k in TABLE_I}
+    return gaussian_samples(InsertionParams, c, table_i_sigma(c, rel_sigma, phase_sigma), n, seed)

@@ -1,0 +1,355 @@
+"""Levering and unscrewing (A.3 §IV) over randomised trials. Writes reports/levering.* and
+reports/unscrewing.* (md, json, PNG figures).
+
+The paper shows one execution of each task (Fig. 5–8) and judges success qualitatively: contact
+kept (EE angular-velocity norm ≈ 0 rad/s, Fig. 6), a continuous task phase plot (force vs
+velocity along z, Fig. 5), the lid opened / the screw out by 25 mm. Here: trial 0 is the nominal
+run (A.3 eq. 25–28 parameters, fixture at its nominal pose); trials 1..N are randomised — the
+fixture moved by a uniform (dx, dy) the skill does not know about, the task parameters drawn
+around A.3's values, and on every second trial a lateral push on the tool during the task
+(A.3 §III-C "process success even if undesired external forces occur").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from core.experiments import REPORTS_DIR
+from core.experiments.pool import run_trials
+from core.experiments.report import fmt, provenance, settings_md, sim_settings, stats, wilson, write
+from core.experiments.sampling import gaussian_samples, uniform_offsets
+from core.experiments.trial import TrialSpec
+
+PAPER_TRIALS = 20  # the brief's count; the paper reports single executions
+OFFSET_HALF_RANGE = 0.003  # m, fixture offset uniform in ±3 mm (x and y)
+PUSH = (1.0, 10.0, 0.3)  # s after contact, N lateral (random direction), s long
+TRACE_EVERY = 2  # ticks between kept trace rows (2 ms)
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    fixture: str
+    seed: int
+    #: parameter → relative σ of the Gaussian around the paper's value
+    rel_sigma: dict
+    progress_key: str  # result key of the task's progress readout
+    progress_unit: tuple[str, float]  # (unit, scale) for the report
+    goal: str
+    paper: list[tuple[str, str]]  # (quantity, what the paper reports)
+
+
+LEVERING = Task(
+    "levering", "lid", 20240601, {"f_d": 0.1, "B": 0.1, "omega": 0.1}, "lid_angle", ("rad", 1.0),
+    "lid angle > 0.35 rad (levering_params.open_angle)",
+    [("success", "one execution shown, succeeded (lid fully opened)"),
+     ("EE angular-velocity norm", "≈ 0 rad/s during the task (Fig. 6 top)"),
+     ("task phase plot", "continuous: ≈ 15 N at first contact (+60/−20 mm/s), 12 N moving with the lid at "
+      "≈ 40 mm/s, ≈ 7 N at 0 mm/s once fully open (Fig. 5 top)"),
+     ("commanded force", "ρ_frc drops to ≈ 0.6: 12 N → ≈ 7.2 N (Fig. 7)")])
+UNSCREWING = Task(
+    "unscrewing", "screw", 20240602, {"f_d": 0.1, "S_t": 0.1, "delta_c": 0.1}, "screw_rise", ("mm", 1e3),
+    "screw rise ≥ 24.9 mm (unscrewing_params.rise_goal; the thread ends at 25 mm)",
+    [("success", "one execution shown, screw out by 25 mm"),
+     ("EE angular-velocity norm", "≈ 0 rad/s during the task (Fig. 6 bottom)"),
+     ("task phase plot", "continuous: ≈ 30 N at first contact, then 20 N while moving back at up to "
+      "≈ −50 mm/s; a repeating stop-adapt-push pattern (Fig. 5 bottom)")])
+
+
+def _specs(task: Task, n: int, out_dir: Path) -> list[TrialSpec]:
+    from core.skills.registry import get_skill
+    model = get_skill(task.name).params_model
+    base = model().model_dump()
+    centre = {k: base[k] for k in task.rel_sigma}
+    sigma = {k: task.rel_sigma[k] * abs(v) for k, v in centre.items()}
+    samples = gaussian_samples(model, centre, sigma, n, task.seed)
+    offsets = uniform_offsets(n, OFFSET_HALF_RANGE, task.seed + 1)
+    rng = np.random.default_rng(task.seed + 2)
+    angles = rng.uniform(0, 2 * math.pi, size=n)
+    smooth = ("f_meas", "v_axis")
+    specs = [TrialSpec(task.name, {}, index=0, label="nominal", trace_every=TRACE_EVERY, smooth=smooth)]
+    for i in range(n):
+        push = None
+        if i % 2 == 1:
+            a = float(angles[i])
+            push = (PUSH[0], PUSH[1] * math.cos(a), PUSH[1] * math.sin(a), 0.0, PUSH[2])
+        specs.append(TrialSpec(task.name, samples[i], index=i + 1, label="random",
+                               offsets={task.fixture: offsets[i]}, trace_every=TRACE_EVERY, smooth=smooth,
+                               push=push))
+    return specs
+
+
+def task_phase(r: dict) -> np.ndarray:
+    """Boolean mask of the trace rows in the task primitive (force control on, f_d > 0)."""
+    tr = r.get("trace")
+    if not tr:
+        return np.zeros(0, bool)
+    a = np.array(tr["rows"], dtype=float)
+    return a[:, tr["columns"].index("f_d")] > 0
+
+
+def trial_metrics(r: dict) -> dict:
+    """Per-trial figures from the kept trace (every TRACE_EVERY ticks): task-phase EE speeds,
+    forces and velocities along the tool axis."""
+    out = {k: r.get(k) for k in ("index", "label", "outcome", "failure_reason", "t_exe", "t_contact",
+                                 "max_force", "max_force_filtered", "energy", "progress", "offsets",
+                                 "push", "t_push", "real_time_factor", "lid_angle", "screw_rise")
+           if k in r}
+    out["params"] = {k: r["params"][k] for k in ("f_d", "B", "omega", "S_t", "delta_c") if k in r["params"]}
+    tr = r.get("trace")
+    on = task_phase(r)
+    if tr and on.any():
+        a = np.array(tr["rows"], dtype=float)[on]
+        c = tr["columns"]
+        w = a[:, c.index("w_norm")]
+        out["task_time"] = float(a[-1, c.index("t")] - a[0, c.index("t")])
+        out["w_norm_mean"], out["w_norm_max"] = float(w.mean()), float(w.max())
+        out["w_norm_p95"] = float(np.percentile(w, 95))
+        if "v_lin_norm" in c:
+            v = a[:, c.index("v_lin_norm")]
+            out["v_lin_norm_mean"], out["v_lin_norm_max"] = float(v.mean()), float(v.max())
+        f = a[:, c.index("f_meas")]
+        vz = a[:, c.index("v_axis")]
+        out["f_axis_filtered_max"], out["f_axis_filtered_mean"] = float(f.max()), float(f.mean())
+        out["v_axis_filtered_min"], out["v_axis_filtered_max"] = float(vz.min()), float(vz.max())
+        out["rho_frc_min"] = float(a[:, c.index("rho_frc")].min())
+        out["rho_imp_min"] = float(a[:, c.index("rho_imp")].min())
+    return out
+
+
+def _figures(task: Task, results: list[dict], out_dir: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    # 1. task phase plot, A.3 Fig. 5
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    for r in results:
+        on = task_phase(r)
+        if not on.any():
+            continue
+        a = np.array(r["trace"]["rows"])[on]
+        c = r["trace"]["columns"]
+        nominal = r["label"] == "nominal"
+        col = "k" if nominal else ("C0" if r["outcome"] == "succeeded" else "C3")
+        ax.plot(1e3 * a[:, c.index("v_axis")], a[:, c.index("f_meas")], color=col,
+                lw=1.4 if nominal else 0.5, alpha=1.0 if nominal else 0.5, zorder=3 if nominal else 1)
+    ax.plot([], [], "k", lw=1.4, label="nominal (A.3 parameters, no offset)")
+    ax.plot([], [], "C0", lw=0.8, label="randomised, succeeded")
+    ax.plot([], [], "C3", lw=0.8, label="randomised, failed")
+    ax.set_xlabel("velocity along EE z (into the work) [mm/s], eq. 6-filtered")
+    ax.set_ylabel("force on the environment along EE z [N], eq. 6-filtered")
+    ax.set_title(f"{task.name}: task phase plot (A.3 Fig. 5)", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    names.append(f"{task.name}_phase.png")
+    fig.savefig(out_dir / names[-1], dpi=110)
+    plt.close(fig)
+
+    # 2. EE speed norms, A.3 Fig. 6
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    for r in results:
+        on = task_phase(r)
+        if not on.any():
+            continue
+        a = np.array(r["trace"]["rows"])[on]
+        c = r["trace"]["columns"]
+        t = a[:, c.index("t")] - a[0, c.index("t")]
+        nominal = r["label"] == "nominal"
+        kw = dict(color="k" if nominal else "C0", lw=1.2 if nominal else 0.4, alpha=1.0 if nominal else 0.5)
+        if "v_lin_norm" in c:
+            ax[0].plot(t, 1e3 * a[:, c.index("v_lin_norm")], **kw)
+        ax[1].plot(t, a[:, c.index("w_norm")], **kw)
+        if r.get("t_push") is not None and not nominal:
+            ax[1].axvline(r["t_push"] - r["t_contact"], color="C1", lw=0.4, alpha=0.5)
+    ax[0].set_ylabel("‖v‖ linear [mm/s]")
+    ax[1].set_ylabel("‖ω‖ angular [rad/s]")
+    ax[1].set_xlabel("t since contact [s] (orange: a push starts)")
+    ax[0].set_title(f"{task.name}: EE speed norms during the task (A.3 Fig. 6); black: nominal", fontsize=10)
+    for x in ax:
+        x.grid(alpha=0.3)
+    fig.tight_layout()
+    names.append(f"{task.name}_velocity.png")
+    fig.savefig(out_dir / names[-1], dpi=110)
+    plt.close(fig)
+
+    # 3. nominal run over time, A.3 Fig. 7/8 style
+    nom = next((r for r in results if r["label"] == "nominal" and r.get("trace")), None)
+    if nom is not None:
+        a = np.array(nom["trace"]["rows"])
+        c = nom["trace"]["columns"]
+        t = a[:, c.index("t")] - nom["t0"]
+        fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        ax[0].plot(t, a[:, c.index("f_meas")], label="f_z measured (filtered)")
+        ax[0].plot(t, a[:, c.index("f_d")] * a[:, c.index("rho_frc")], "k--", label="f_d·ρ_frc commanded")
+        ax[0].set_ylabel("force [N]")
+        ax[1].plot(t, 1e3 * a[:, c.index("v_axis")], label="v_z (filtered)")
+        ax[1].set_ylabel("velocity [mm/s]")
+        ax2 = ax[1].twinx()
+        ax2.plot(t, a[:, c.index("progress")], "C2", label="progress")
+        ax2.set_ylabel("progress [-]")
+        for k in ("rho_imp", "rho_c", "rho_frc"):
+            ax[2].plot(t, a[:, c.index(k)], label=k)
+        ax[2].set_ylabel("shaping [-]")
+        ax[2].set_xlabel("t since skill start [s]")
+        for x in ax:
+            x.legend(fontsize=7, loc="upper left")
+            x.grid(alpha=0.3)
+        ax[0].set_title(f"{task.name}, nominal run: {nom['outcome']} (A.3 Fig. {7 if task.name == 'levering' else 8} style)",
+                        fontsize=10)
+        fig.tight_layout()
+        names.append(f"{task.name}_nominal.png")
+        fig.savefig(out_dir / names[-1], dpi=110)
+        plt.close(fig)
+    return names
+
+
+def _summary(rows: list[dict]) -> dict:
+    rnd = [m for m in rows if m["label"] == "random"]
+    ok = [m for m in rnd if m["outcome"] == "succeeded"]
+    reasons: dict[str, int] = {}
+    for m in rnd:
+        if m["outcome"] != "succeeded":
+            reasons[m["failure_reason"]] = reasons.get(m["failure_reason"], 0) + 1
+    pushed = [m for m in rnd if m.get("push")]
+    s = {"trials": len(rnd), "succeeded": len(ok), "success_rate": len(ok) / max(len(rnd), 1),
+         "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": reasons,
+         "pushed_trials": len(pushed), "pushed_succeeded": sum(m["outcome"] == "succeeded" for m in pushed)}
+    for k in ("t_exe", "task_time", "w_norm_mean", "w_norm_max", "w_norm_p95", "v_lin_norm_max",
+              "f_axis_filtered_max", "max_force_filtered", "v_axis_filtered_min", "v_axis_filtered_max",
+              "rho_frc_min", "progress"):
+        s[k] = stats(m.get(k) for m in rnd)
+    return s
+
+
+def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timing: dict, settings: dict,
+              figs: list[str]) -> list[str]:
+    nom = next(m for m in rows if m["label"] == "nominal")
+    unit, scale = task.progress_unit
+    L = [f"# {task.name.capitalize()} (A.3 §IV), in simulation", ""]
+    L += provenance(task.name, n, workers, task.seed, timing) + [""]
+    L += ["## Result next to the paper", "",
+          "| quantity | simulation, nominal run | simulation, randomised trials | paper (A.3 §IV) |",
+          "|---|---|---|---|"]
+    paper = dict(task.paper)
+    lo, hi = s["success_ci95"]
+    why = f" ({nom['failure_reason']})" if nom.get("failure_reason") else ""
+    L.append(f"| success ({task.goal}) | {nom['outcome']}{why} | {s['succeeded']}/{s['trials']} = "
+             f"{100 * s['success_rate']:.0f} % (95 % CI {100 * lo:.0f}–{100 * hi:.0f} %); with a push "
+             f"{s['pushed_succeeded']}/{s['pushed_trials']}; failures {s['failure_reasons'] or '–'} | {paper['success']} |")
+    L.append(f"| EE angular-velocity norm in the task, mean / 95th pct / max | "
+             f"{fmt(nom.get('w_norm_mean'), '.4f')} / {fmt(nom.get('w_norm_p95'), '.4f')} / "
+             f"{fmt(nom.get('w_norm_max'), '.4f')} rad/s | mean over trials {fmt(s['w_norm_mean']['mean'], '.4f')}, "
+             f"worst trial's max {fmt(s['w_norm_max']['max'], '.3f')} rad/s | {paper['EE angular-velocity norm']} |")
+    L.append(f"| force along EE z in the task, filtered: max / mean | {fmt(nom.get('f_axis_filtered_max'), '.1f')} / "
+             f"{fmt(nom.get('f_axis_filtered_mean'), '.1f')} N | max over trials {fmt(s['f_axis_filtered_max']['max'], '.1f')} N"
+             f" | {paper['task phase plot']} |")
+    L.append(f"| velocity along EE z in the task, filtered: min / max | {fmt(1e3 * nom['v_axis_filtered_min'] if nom.get('v_axis_filtered_min') is not None else None, '.0f')} / "
+             f"{fmt(1e3 * nom['v_axis_filtered_max'] if nom.get('v_axis_filtered_max') is not None else None, '.0f')} mm/s | "
+             f"min over trials {fmt(1e3 * s['v_axis_filtered_min']['min'] if s['v_axis_filtered_min']['min'] is not None else None, '.0f')} mm/s | (see the phase plot) |")
+    if "commanded force" in paper:
+        L.append(f"| lowest ρ_frc in the task | {fmt(nom.get('rho_frc_min'), '.2f')} | mean of trial minima "
+                 f"{fmt(s['rho_frc_min']['mean'], '.2f')} | {paper['commanded force']} |")
+    prog_key = task.progress_key
+    L.append(f"| final {prog_key.replace('_', ' ')} | {fmt(nom.get(prog_key) * scale if nom.get(prog_key) is not None else None, '.3g')} {unit} | "
+             f"– | – |")
+    L.append(f"| execution time (incl. approach) | {fmt(nom.get('t_exe'))} s | mean {fmt(s['t_exe']['mean'])} s "
+             f"(task phase {fmt(s['task_time']['mean'])} s) | not reported |")
+    L += ["", "Per trial (randomised): ", "",
+          "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | peak filtered force [N] |",
+          "|---|---|---|---|---|---|---|---|"]
+    for m in rows:
+        off = next(iter(m.get("offsets", {}).values()), (0.0, 0.0)) if m.get("offsets") else (0.0, 0.0)
+        pr = ", ".join(f"{k} {v:.3g}" for k, v in m["params"].items())
+        push = f"{math.hypot(m['push'][1], m['push'][2]):.0f} N, {m['push'][4]:g} s" if m.get("push") else "–"
+        why = f" ({m['failure_reason']})" if m.get("failure_reason") else ""
+        L.append(f"| {m['index']}{' (nominal)' if m['label'] == 'nominal' else ''} | {1e3 * off[0]:+.1f}, {1e3 * off[1]:+.1f} | "
+                 f"{pr} | {push} | {m['outcome']}{why} | {fmt(m.get('t_exe'))} | {fmt(m.get('w_norm_max'), '.3f')} | "
+                 f"{fmt(m.get('max_force_filtered'), '.1f')} |")
+    L += ["", "## What this says, honestly", ""]
+    L += _honest(task, nom, s)
+    L += ["", "## Settings", "",
+          f"Randomisation (seed {task.seed}): fixture `{task.fixture}` moved by (dx, dy) uniform in "
+          f"±{OFFSET_HALF_RANGE * 1e3:g} mm (the skill aims at the nominal pose); "
+          + ", ".join(f"{k} ~ N(paper value, ({v:g}·value)²)" for k, v in task.rel_sigma.items())
+          + f", clipped to the parameter bounds; on every second trial a {PUSH[1]:g} N push on the tool in a "
+          f"random horizontal direction for {PUSH[2]:g} s, {PUSH[0]:g} s after contact. Other parameters: "
+          f"core/skills/{task.name}_params.py defaults (A.3: K_max,t = 1500 N/m, K_max,r = 200 N·m/rad). "
+          f"Figures from the trace kept every {TRACE_EVERY} ms; forces and velocities filtered with A.1 "
+          "eq. 6 (Blackman, N = 50). No insertion clearance is involved in this task.", ""]
+    L += settings_md(settings)
+    if task.name == "unscrewing":
+        L += ["", "Screw head contact: frictionless (the head has priority 1, condim 1, models/CONTACT.md §5): "
+              "a real bit turns with the screw, the simulated one is welded to the tool. The thread is two "
+              "position servos (600 rpm once the bit pushes ≥ 10 N, stops below 8 N)."]
+    else:
+        L += ["", "Lid: a seesaw whose latch holds 0.15 N·m (≈ 7.4 N at the 22 mm push point) "
+              "(models/CONTACT.md §5); the lever pushes its tail down while sweeping along the hinge axis."]
+    L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
+    return L
+
+
+def _honest(task: Task, nom: dict, s: dict) -> list[str]:
+    out = []
+    w = nom.get("w_norm_max")
+    if w is not None:
+        out.append(f"- Contact kept: in the nominal run the EE angular-velocity norm stays at most {w:.3f} rad/s "
+                   f"(mean {nom['w_norm_mean']:.4f} rad/s), i.e. ≈ 0 as in A.3 Fig. 6.")
+    out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
+               + (f"; failures: {s['failure_reasons']}." if s['failure_reasons'] else "."))
+    out.append("- The paper shows one run per task and gives no success rate; the randomised success rate is "
+               "this project's robustness figure, not a reproduction of a paper number.")
+    if task.name == "unscrewing":
+        out.append("- The simulated screw is a servo-driven slide, not a real thread: its rise speed is fixed "
+                   "(12.5 mm/s), so the velocity along z in the phase plot is set by the fixture model, not by a "
+                   "loosening screw; the paper's repeated stop-adapt-push pattern depends on thread play and "
+                   "bit-socket friction, which are not modelled.")
+    else:
+        out.append("- The simulated lid is a latched seesaw with a weak return spring; the forces in the phase "
+                   "plot are set by its latch torque (0.15 N·m) and the lever arm, not by the real car-socket "
+                   "lid of A.3, so the force levels are comparable only in kind.")
+    return out
+
+
+def run_task(task: Task, trials: int | None, workers: int, out_dir: str | os.PathLike) -> dict:
+    from core.skills.registry import SKILLS
+    if task.name not in SKILLS:
+        raise ValueError(f"skill {task.name!r} is not in core.skills.registry yet; cannot run {task.name}")
+    n = trials if trials is not None else PAPER_TRIALS
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = _specs(task, n, out)
+    print(f"{task.name}: 1 nominal + {n} randomised trials, {workers} worker(s)", file=sys.stderr)
+    batch = run_trials(specs, workers)
+    rows = [trial_metrics(r) for r in batch.results]
+    s = _summary(rows)
+    figs = _figures(task, batch.results, out)
+    timing = batch.timing()
+    settings = sim_settings(task.name)
+    report = {"experiment": task.name, "seed": task.seed, "summary": s, "trials": rows, "paper": dict(task.paper),
+              "randomisation": {"offset_half_range_m": OFFSET_HALF_RANGE, "rel_sigma": task.rel_sigma,
+                                "push": {"delay_s": PUSH[0], "force_N": PUSH[1], "duration_s": PUSH[2],
+                                         "every": "second randomised trial"}},
+              "timing": timing, "sim_settings": settings, "figures": figs}
+    write(out, task.name, _markdown(task, n, workers, rows, s, timing, settings, figs), report)
+    nom = rows[0]
+    print(f"{task.name}: nominal {nom['outcome']}, randomised {s['succeeded']}/{s['trials']} succeeded; "
+          f"nominal max ‖ω‖ {fmt(nom.get('w_norm_max'), '.4f')} rad/s; real-time factor "
+          f"{batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; wrote {out / task.name}.md")
+    return report
+
+
+def run_levering(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR) -> dict:
+    return run_task(LEVERING, trials, workers, out_dir)
+
+
+def run_unscrewing(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR) -> dict:
+    return run_task(UNSCREWING, trials, workers, out_dir)

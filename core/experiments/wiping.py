@@ -1,0 +1,229 @@
+"""Wiping / visuo-tactile exploration of the curved surface (A.2 §V). Writes reports/wiping.*.
+
+The paper: one 20 s run of the policy f_d = [0, 0, 15, 0, 0, 0] N, x_d = [0.04 sin 2t,
+0.04(cos 2t − 1) − 0.005t, 0, 0, 0, 0] on the unknown surface h(y) = 0.02 sin(π/0.19·y + 0.44)
++ 0.02 m; motion MAE 9/8/4 mm (x/y/z), RMSE ≈ 10/10/6 mm; force MAE ≈ 2 N, RMSE ≈ 3 N (desired
+15 N shaped by ρ_frc vs measured along EE z); S_t,i stays below 32 J, S_t,f stays at 2 J.
+
+Here: trial 0 is that run (surface at its nominal pose). With ``--trials N > 1`` the further
+trials move the surface by a uniform (dx, dy) in ±5 mm, unknown to the skill.
+
+Error definitions (ground truth the skill does not see): x/y = TCP − x_d in base axes; z = TCP
+height − surface height under the TCP (the paper compares the trajectory with the surface model,
+Fig. 4); force = measured − desired along EE z, both against the constant 15 N and against
+15 N·ρ_frc (the paper's "desired force shaped by ρ_frc"). All over the wiping phase only (from
+contact to the end of the policy or the failure).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from core.experiments import REPORTS_DIR
+from core.experiments.pool import run_trials
+from core.experiments.report import fmt, provenance, settings_md, sim_settings, stats, write
+from core.experiments.sampling import uniform_offsets
+from core.experiments.trial import TrialSpec
+
+NAME = "wiping"
+SEED = 20240701
+PAPER_TRIALS = 1
+OFFSET_HALF_RANGE = 0.005  # m
+PAPER = {"motion_mae_mm": [9, 8, 4], "motion_rmse_mm": [10, 10, 6], "force_mae_N": 2.0, "force_rmse_N": 3.0,
+         "tank_imp": "< 32 J (upper limit), decreasing", "tank_frc": "stays at 2 J", "duration_s": 20}
+
+
+def _specs(n: int, out_dir: Path) -> list[TrialSpec]:
+    offs = uniform_offsets(max(n - 1, 0), OFFSET_HALF_RANGE, SEED)
+    specs = [TrialSpec("wiping", {}, index=0, label="nominal", trace_every=1,
+                       plot_path=str(out_dir / f"{NAME}_fig5.png"))]
+    specs += [TrialSpec("wiping", {}, index=i + 1, label="offset", trace_every=1,
+                        offsets={"wiping_surface": o}) for i, o in enumerate(offs)]
+    return specs
+
+
+def metrics(r: dict) -> dict:
+    """Errors and tank ranges over the wiping phase, from the full-rate trace."""
+    out = {k: r.get(k) for k in ("index", "label", "outcome", "failure_reason", "t_exe", "max_force",
+                                 "max_force_filtered", "energy", "offsets", "motion_mae", "motion_rmse",
+                                 "force_mae", "force_rmse", "contact_lost_fraction", "camera_frames_used",
+                                 "real_time_factor")}
+    tr = r.get("trace")
+    if not tr:
+        return out
+    a = np.array(tr["rows"], dtype=float)
+    c = tr["columns"]
+    w = a[:, c.index("wiping")] > 0
+    if not w.any():
+        return out
+    a = a[w]
+    col = {k: a[:, c.index(k)] for k in c}
+    e = np.stack((col["x"] - col["x_d"], col["y"] - col["y_d"], col["z"] - col["z_surf"]), axis=1)
+    ok = np.isfinite(e).all(axis=1)
+    out["wipe_time"] = float(col["t"][-1] - col["t"][0])
+    out["samples"] = int(w.sum())
+    out["motion_mae_mm"] = (1e3 * np.abs(e[ok]).mean(axis=0)).tolist()
+    out["motion_rmse_mm"] = (1e3 * np.sqrt((e[ok] ** 2).mean(axis=0))).tolist()
+    ef = col["f_meas"] - col["f_des"]
+    es = col["f_meas"] - col["f_des"] * col["rho_frc"]
+    eff = col["f_filt"] - col["f_des"] * col["rho_frc"]
+    out["force_mae_N"], out["force_rmse_N"] = float(np.abs(ef).mean()), float(np.sqrt((ef ** 2).mean()))
+    out["force_mae_shaped_N"], out["force_rmse_shaped_N"] = float(np.abs(es).mean()), float(np.sqrt((es ** 2).mean()))
+    out["force_mae_shaped_filtered_N"] = float(np.abs(eff).mean())
+    out["force_rmse_shaped_filtered_N"] = float(np.sqrt((eff ** 2).mean()))
+    for k in ("tank_imp", "tank_frc", "rho_align", "rho_frc"):
+        out[f"{k}_range"] = [float(col[k].min()), float(col[k].max())]
+    out["tank_imp_start_end"] = [float(col["tank_imp"][0]), float(col["tank_imp"][-1])]
+    out["tank_frc_start_end"] = [float(col["tank_frc"][0]), float(col["tank_frc"][-1])]
+    return out
+
+
+def _fig4(results: list[dict], path: Path) -> None:
+    """A.2 Fig. 4 style: the TCP's y–z path against the surface model, and the x–y path."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
+    for r in results:
+        tr = r.get("trace")
+        if not tr:
+            continue
+        a = np.array(tr["rows"], dtype=float)
+        c = tr["columns"]
+        w = a[:, c.index("wiping")] > 0
+        a = a[w][::5]
+        nominal = r["label"] == "nominal"
+        kw = dict(lw=1.0 if nominal else 0.5, alpha=1.0 if nominal else 0.6)
+        y, z, zs = a[:, c.index("y")], a[:, c.index("z")], a[:, c.index("z_surf")]
+        ax[0].plot(1e3 * y, 1e3 * z, "C0" if nominal else "C7", label="TCP (nominal)" if nominal else None, **kw)
+        if nominal:
+            ax[0].plot(1e3 * y, 1e3 * zs, "k--", lw=0.8, label="surface model under the TCP")
+            ax[1].plot(1e3 * a[:, c.index("x_d")], 1e3 * a[:, c.index("y_d")], "k--", lw=0.8, label="x_d")
+        ax[1].plot(1e3 * a[:, c.index("x")], 1e3 * a[:, c.index("y")], "C0" if nominal else "C7",
+                   label="TCP (nominal)" if nominal else None, **kw)
+    ax[0].set_xlabel("y base [mm]")
+    ax[0].set_ylabel("z base [mm]")
+    ax[0].set_title("y–z path vs the surface (A.2 Fig. 4)", fontsize=10)
+    ax[1].set_xlabel("x base [mm]")
+    ax[1].set_ylabel("y base [mm]")
+    ax[1].set_title("x–y path vs the policy", fontsize=10)
+    ax[1].set_aspect("equal", adjustable="datalim")
+    for x in ax:
+        x.grid(alpha=0.3)
+        if x.get_legend_handles_labels()[0]:
+            x.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _v3(x, scale=1.0, spec=".1f") -> str:
+    return " / ".join(fmt(scale * v if v is not None else None, spec) for v in x) if x else "–"
+
+
+def _rng(x, spec=".2f") -> str:
+    return f"{fmt(x[0], spec)} … {fmt(x[1], spec)}" if x else "–"
+
+
+def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: dict, figs: list[str]) -> list[str]:
+    nom = rows[0]
+    why = f" ({nom['failure_reason']})" if nom.get("failure_reason") else ""
+    L = ["# Wiping / visuo-tactile exploration of the curved surface (A.2 §V), in simulation", ""]
+    L += provenance(NAME, n, workers, SEED, timing) + [""]
+    L += ["## Result next to the paper", "",
+          f"Nominal run: **{nom['outcome']}{why}** after {fmt(nom.get('t_exe'))} s of skill time "
+          f"({fmt(nom.get('wipe_time'))} s of the 20 s policy wiped).", "",
+          "| quantity | simulation (nominal run) | paper (A.2 §V) |", "|---|---|---|",
+          f"| motion MAE x / y / z | {_v3(nom.get('motion_mae_mm'))} mm | 9 / 8 / 4 mm |",
+          f"| motion RMSE x / y / z | {_v3(nom.get('motion_rmse_mm'))} mm | 10 / 10 / 6 mm |",
+          f"| force MAE, vs 15 N·ρ_frc (raw / eq. 6-filtered) | {fmt(nom.get('force_mae_shaped_N'))} / "
+          f"{fmt(nom.get('force_mae_shaped_filtered_N'))} N | ≈ 2 N |",
+          f"| force RMSE, vs 15 N·ρ_frc (raw / filtered) | {fmt(nom.get('force_rmse_shaped_N'))} / "
+          f"{fmt(nom.get('force_rmse_shaped_filtered_N'))} N | ≈ 3 N |",
+          f"| force MAE / RMSE vs the constant 15 N (raw) | {fmt(nom.get('force_mae_N'))} / {fmt(nom.get('force_rmse_N'))} N | – |",
+          f"| impedance tank S_t,i: min … max (start → end) | {_rng(nom.get('tank_imp_range'))} J "
+          f"({' → '.join(fmt(v) for v in nom.get('tank_imp_start_end') or [])}) | below 32 J, decreasing |",
+          f"| force tank S_t,f: min … max (start → end) | {_rng(nom.get('tank_frc_range'), '.3f')} J "
+          f"({' → '.join(fmt(v, '.3f') for v in nom.get('tank_frc_start_end') or [])}) | stays at 2 J |",
+          f"| ρ_align min … max; ρ_frc min … max | {_rng(nom.get('rho_align_range'), '.3f')}; "
+          f"{_rng(nom.get('rho_frc_range'), '.3f')} | 0 … 1, fluctuating |",
+          f"| peak contact force norm, raw / filtered | {fmt(nom.get('max_force'), '.1f')} / "
+          f"{fmt(nom.get('max_force_filtered'), '.1f')} N | – (lateral friction forces up to ≈ 10 N) |",
+          f"| fraction of wiping time below 1 N (contact lost) | {fmt(nom.get('contact_lost_fraction'), '.3f')} | – |",
+          f"| camera frames used | {nom.get('camera_frames_used')} (3 Hz) | 3 FPS |", ""]
+    more = rows[1:]
+    if more:
+        L += [f"Offset trials (surface moved by up to ±{OFFSET_HALF_RANGE * 1e3:g} mm, unknown to the skill):", "",
+              "| # | offset dx, dy [mm] | outcome | wiped [s] | MAE x/y/z [mm] | force MAE shaped [N] | S_t,i range [J] |",
+              "|---|---|---|---|---|---|---|"]
+        for m in more:
+            off = next(iter(m["offsets"].values()))
+            why = f" ({m['failure_reason']})" if m.get("failure_reason") else ""
+            L.append(f"| {m['index']} | {1e3 * off[0]:+.1f}, {1e3 * off[1]:+.1f} | {m['outcome']}{why} | "
+                     f"{fmt(m.get('wipe_time'))} | {_v3(m.get('motion_mae_mm'))} | {fmt(m.get('force_mae_shaped_N'))} | "
+                     f"{_rng(m.get('tank_imp_range'))} |")
+        ok = [m for m in more if m["outcome"] == "succeeded"]
+        L += ["", f"{len(ok)}/{len(more)} offset trials completed the 20 s policy.", ""]
+    L += ["## What this says, honestly", ""]
+    L += _honest(nom)
+    L += ["", "## Settings", "",
+          "Policy and gains: A.2 §IV and Table I (core/skills/wiping_params.py, core.control.ufic.UFICParams): "
+          "K_max = diag[1000, 1000, 10, 200, 200, 200], C_m = 0.9, (α, ξ, γ) = (1, 0.08, 10), K_p = 0.6, "
+          "K_i = 0.3, δ_c = 0.04 m, tanks x_t,i(0) = 7, S̄_t,i = 32 J, x_t,f(0) = 2, S̄_t,f = 2 J, lower limits 1 J. "
+          "The flange camera is MuJoCo ray casting processed at 3 Hz (A.2: 3 FPS); the surface is a height "
+          "field (models/CONTACT.md §5), μ 0.5, contact DEFAULT. No insertion clearance is involved.", ""]
+    L += settings_md(settings)
+    L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
+    return L
+
+
+def _honest(nom: dict) -> list[str]:
+    out = []
+    if nom["outcome"] != "succeeded":
+        out.append(f"- The nominal run did **not** complete the 20 s policy: it stopped with "
+                   f"`{nom['failure_reason']}` after {fmt(nom.get('wipe_time'))} s of wiping. The errors above "
+                   "are over the part that was wiped, so they do not measure the same 20 s as the paper.")
+    mae = nom.get("motion_mae_mm")
+    if mae:
+        cmp = ["below" if a < p else "above" for a, p in zip(mae, PAPER["motion_mae_mm"])]
+        out.append(f"- Motion MAE is {cmp[0]} / {cmp[1]} / {cmp[2]} the paper's 9 / 8 / 4 mm (x / y / z). The z error "
+                   "here is the TCP height over the true surface, which contact makes small by construction; "
+                   "the paper's z error is against its desired motion, so the z numbers are not the same quantity.")
+    fm = nom.get("force_mae_shaped_N")
+    if fm is not None:
+        out.append(f"- Force MAE against 15 N·ρ_frc is {fm:.2f} N (paper ≈ 2 N). The raw F/T of stiff "
+                   "simulated contacts carries sliding-friction and impact spikes that a real sensor's bandwidth "
+                   "smooths; the eq. 6-filtered figure is given next to it.")
+    out.append("- One run is one run: the paper's figures are from a single 20 s execution too, so neither "
+               "has an error bar; the offset trials (with --trials > 1) show the spread in this simulation.")
+    return out
+
+
+def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR) -> dict:
+    from core.skills.registry import SKILLS
+    if "wiping" not in SKILLS:
+        raise ValueError("skill 'wiping' is not in core.skills.registry yet; cannot run the wiping experiment")
+    n = trials if trials is not None else PAPER_TRIALS
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"{NAME}: {n} run(s), {workers} worker(s)", file=sys.stderr)
+    batch = run_trials(_specs(n, out), workers)
+    rows = [metrics(r) for r in batch.results]
+    _fig4(batch.results, out / f"{NAME}_fig4.png")
+    figs = [f"{NAME}_fig4.png"] + ([f"{NAME}_fig5.png"] if (out / f"{NAME}_fig5.png").exists() else [])
+    timing = batch.timing()
+    settings = sim_settings("wiping")
+    summary = {k: stats(m.get(k) for m in rows) for k in ("force_mae_shaped_N", "force_rmse_shaped_N", "wipe_time")}
+    report = {"experiment": NAME, "seed": SEED, "trials": rows, "summary": summary, "paper": PAPER,
+              "offset_half_range_m": OFFSET_HALF_RANGE, "timing": timing, "sim_settings": settings, "figures": figs}
+    write(out, NAME, _markdown(n, workers, rows, timing, settings, figs), report)
+    nom = rows[0]
+    print(f"{NAME}: nominal {nom['outcome']} ({nom.get('failure_reason') or 'ok'}); motion MAE "
+          f"{_v3(nom.get('motion_mae_mm'))} mm (paper 9/8/4), force MAE {fmt(nom.get('force_mae_shaped_N'))} N "
+          f"(paper ≈ 2); real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
+          f"wrote {out / NAME}.md")
+    return report
