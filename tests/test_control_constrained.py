@@ -1,8 +1,9 @@
 """Constraint-based UFIC (A.3) on the plate: the model-based contact force λ against MuJoCo's
 contact force while the free axes track a levering-like motion (A.3 eq. 25: y = B sin 2πωt).
 
-Contact forces are compared on 50 ms means: sliding contact in MuJoCo chatters at ≈110 Hz (see
-test_control_ufic.py)."""
+Contact forces are compared on 100 ms means (11 cycles of the ≈110 Hz chatter of sliding contact
+in MuJoCo, see test_control_ufic.py; on 50 ms means the worst window is off by 6–12 %, the
+average by ~1 %)."""
 
 import numpy as np
 
@@ -33,13 +34,14 @@ def test_lambda_matches_mujoco_contact_force_while_free_axes_track():
     rows = np.array(rows)
     assert sim.fault is None
     run = rows[rows[:, 0] > 1.0]  # after the contact is established
-    w = window_means(run, 50)
+    w = window_means(run, 100)
     measured = w[:, 1]
     assert measured.min() > 5.0  # in contact throughout
     # λ evaluated on the applied torques, and λ + ρ_frc (f_d − λ) predicted for the command
     for col, name in ((2, "lambda_model"), (3, "lambda_total")):
         rel = np.abs(w[:, col] / measured - 1.0)
         assert rel.max() < 0.10, f"{name} off MuJoCo's contact force by {rel.max():.1%}"
+        assert rel.mean() < 0.03
     assert abs(run[:, 1].mean() - F_D) < 0.1 * F_D  # and the force is regulated to f_d
     # the free axis follows y = B sin(2πωt) (friction makes it lag by μ f_d / K ≈ 4 mm)
     track_rms = float(np.sqrt(np.mean((run[:, 4] - run[:, 5]) ** 2)))

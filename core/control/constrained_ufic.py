@@ -31,6 +31,7 @@ damping acts on the constrained axis unless ``damping_constrained`` is set (A.3 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from operator import mul
 
 import numpy as np
 
@@ -39,7 +40,8 @@ from core.control.impedance import Vec6
 from core.control.limits import MAX_CONTACT_FORCE, check_finite
 from core.control.pose import CartesianTarget
 from core.control.shaping import ShapingIntegrator, rho_c_a3
-from core.control.task_space import NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio
+from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, base_to_ee, damping_from_ratio,
+                                     ee_errors, ee_to_base)
 from core.observation import Observation
 
 
@@ -70,7 +72,7 @@ class ConstrainedUFICParams:
     rho_imp_0: float = 0.0  # ρ_imp(0) = 0 in A.3
     damping_constrained: float = 0.0  # Ns/m (Nms/rad) along d; not in A.3
     null_space: NullSpaceParams = field(default_factory=NullSpaceParams)
-    refresh_ticks: int = 10
+    refresh_ticks: int = 20
 
     def __post_init__(self):
         if self.constrained_axis not in range(1, 7):
@@ -98,10 +100,12 @@ class ConstrainedUFIC:
         self.T, self.Y = selection_matrices(p.constrained_axis)
         self.d = p.constrained_axis - 1
         self.free = np.array([j for j in range(6) if j != self.d])
-        K = np.array([p.K_max_trans] * 3 + [p.K_max_rot] * 3)
-        self._K_max = K[self.free]  # free axes (k = 5)
-        self._zeta = np.array(p.damping_ratio)[self.free]
-        self.D = np.zeros(5)
+        self._free6 = np.ones(6)
+        self._free6[self.d] = 0.0  # T Tᵀ as a vector: 1 on the free axes
+        self._K6 = self._free6 * np.array([p.K_max_trans] * 3 + [p.K_max_rot] * 3)  # K_max, free axes
+        self._K6l = self._K6.tolist()
+        self._zeta6 = np.array(p.damping_ratio, dtype=float)
+        self.D6 = [0.0] * 6
         self.ts = TaskSpace(p.refresh_ticks)
         self.null = NullSpace(p.null_space)
         self.rho_imp = ShapingIntegrator(p.rho_imp_0, p.rho_min)
@@ -123,52 +127,62 @@ class ConstrainedUFIC:
         p, dyn, ts, d = self.p, obs.dyn, self.ts, self.d
         t_prev, self._t_prev = self._t_prev, obs.t
         dt = obs.t - t_prev if t_prev is not None and 0.0 < obs.t - t_prev < 0.1 else 0.001
-        count = ts._count
-        ts.update(dyn, target.p, target.R, target.twist)
-        if count % ts.refresh_ticks == 0:
-            self.D = damping_from_ratio(self._K_max, self._zeta, ts.lam_ee_diag[self.free])
-        J_ee = ts.J_ee
-        J_free = J_ee[self.free]  # eq. 7
-        J_con = J_ee[d]
-        e = -ts.xt_ee  # A.3: x̃ = x_d − x
-        f_ext_ee = ts.R6.T @ obs.wrench_ext  # environment on tool, EE axes
+        if ts.tick(dyn):
+            self.D6 = (self._free6 * damping_from_ratio(self._K6, self._zeta6, ts.lam_ee_diag)).tolist()
+        xt, xdt, Rl = ee_errors(dyn, target.p, target.R, target.twist)  # EE axes, x̃_ee = x − x_d
+        f_ext = base_to_ee(Rl, obs.wrench_ext.tolist())  # environment on tool, EE axes
+        J = dyn.J_tcp
+        ed = [0.0] * 6  # R6 e_d: the constrained EE axis in base axes
+        col = d % 3
+        ed[3 * (d // 3):3 * (d // 3) + 3] = [Rl[0][col], Rl[1][col], Rl[2][col]]
+        J_con = np.array(ed).dot(J)  # eq. 7: Yᵀ R6ᵀ J (row d of the EE Jacobian)
 
         # stiffness shaping, eq. 15–18
-        beta = 1.0 - abs(float(f_ext_ee @ ts.xt_ee)) / p.S_t
+        beta = 1.0 - abs(sum(map(mul, f_ext, xt))) / p.S_t
         rho_imp = self.rho_imp.step(beta, dt)
 
-        # impedance along the free axes, eq. 13–14, 16
-        f_imp = rho_imp * self._K_max * e[self.free] - self.D * ts.xdt_ee[self.free]
-        tau_rest = J_free.T @ f_imp
-        tn = self.null.torque(ts, obs.q, obs.dq)
-        if tn is not None:
-            tau_rest = tau_rest + tn
+        # impedance along the free axes, eq. 13–14, 16 (A.3's x̃ = x_d − x = −x̃_ee); the entry
+        # on the constrained axis is zero, so J_eeᵀ f6 = J_freeᵀ f_imp
+        f6 = [-(rho_imp * k * x + dd * v) for k, dd, x, v in zip(self._K6l, self.D6, xt, xdt)]
         if p.damping_constrained > 0.0:
-            tau_rest = tau_rest - (p.damping_constrained * float(ts.xdt_ee[d])) * J_con
+            f6[d] = -p.damping_constrained * xdt[d]
+        tau_rest = np.array(ee_to_base(Rl, f6)).dot(J)  # τ_imp
+        if self.null.active:
+            tau_rest = tau_rest + self.null.torque(ts, obs.q, obs.dq)
 
         # model-based contact force, eq. 20–21 (robot-on-environment sign, see module doc)
-        Minv_Jc = np.linalg.solve(dyn.M, J_con)
-        Lam_c = 1.0 / float(J_con @ Minv_Jc)
-        Jdot_qd = 0.0 if self._J_con_prev is None else float((J_con - self._J_con_prev) @ obs.dq) / dt
-        self._J_con_prev = J_con
-        # c − J_freeᵀ f_free: Coriolis, and the measured environment forces along the free axes
-        c_ext = (dyn.nle - dyn.g) - J_free.T @ f_ext_ee[self.free]
-        lam = Lam_c * (float(Minv_Jc @ (tau_rest - c_ext)) + Jdot_qd)
+        Minv_Jc = ts.Minv.dot(J_con)  # M⁻¹ J_conᵀ (M⁻¹ of the last refresh)
+        Lam_c = 1.0 / J_con.dot(Minv_Jc)
+        prev, self._J_con_prev = self._J_con_prev, J_con
+        Jdot_qd = 0.0 if prev is None else (J_con - prev).dot(obs.dq) / dt
+        # J_con M⁻¹ J_freeᵀ f_free: the measured environment forces along the free axes
+        f_free = list(f_ext)
+        f_free[d] = 0.0
+        free_term = J.dot(Minv_Jc).dot(np.array(ee_to_base(Rl, f_free)))
+        c = dyn.nle - dyn.g
+        lam = Lam_c * (Minv_Jc.dot(tau_rest - c) + free_term + Jdot_qd)
 
         # force control, eq. 19, 22–24
-        f_d = 0.0 if target.f_d is None else float(target.f_d[d])
+        f_d = 0.0 if target.f_d is None else target.f_d.item(d)
         if abs(f_d) > MAX_CONTACT_FORCE:
             f_d = MAX_CONTACT_FORCE if f_d > 0 else -MAX_CONTACT_FORCE
-        rho_c = rho_c_a3(abs(f_d * float(ts.xt_ee[d])), p.S_min, p.delta_c)
+        rho_c = rho_c_a3(abs(f_d * xt[d]), p.S_min, p.delta_c)
         rho_frc = rho_imp * rho_c  # eq. 23
         f_frc = f_d - lam  # eq. 19
         tau = tau_rest + (rho_frc * f_frc) * J_con + dyn.g  # eq. 9, 22
 
-        lam_model = Lam_c * (float(Minv_Jc @ (obs.tau_measured - dyn.g - c_ext)) + Jdot_qd)
+        # the same model on the torques applied last tick (τ_measured − g − c)
+        lam_model = Lam_c * (Minv_Jc.dot(obs.tau_measured - dyn.nle) + free_term + Jdot_qd)
         i = self._i
-        i.update(rho_imp=rho_imp, rho_c=rho_c, rho_frc=rho_frc, lambda_c=lam,
-                 lambda_total=lam + rho_frc * f_frc, lambda_model=lam_model, f_frc=f_frc, f_d=f_d,
-                 beta=beta)
+        i["rho_imp"] = rho_imp
+        i["rho_c"] = rho_c
+        i["rho_frc"] = rho_frc
+        i["lambda_c"] = lam
+        i["lambda_total"] = lam + rho_frc * f_frc
+        i["lambda_model"] = lam_model
+        i["f_frc"] = f_frc
+        i["f_d"] = f_d
+        i["beta"] = beta
         return check_finite(tau, self.name)
 
     def info(self) -> dict[str, float]:

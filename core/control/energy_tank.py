@@ -79,6 +79,13 @@ class EnergyTank:
         s = (self.p.upper - self.energy) / self.p.fill_width
         return 1.0 if s >= 1.0 else (s if s > 0.0 else 0.0)
 
+    def valves(self) -> tuple[float, float]:
+        """(σ, β) in one call (the per-tick path)."""
+        e, p = self.energy, self.p
+        s = (e - p.lower) / p.valve_width
+        b = (p.upper - e) / p.fill_width
+        return (1.0 if s >= 1.0 else (s if s > 0.0 else 0.0)), (1.0 if b >= 1.0 else (b if b > 0.0 else 0.0))
+
     def drain_scale(self, power: float, dt: float) -> float:
         """Factor in [0, 1] on a draining port of ``power`` W (> 0 = out of the tank) so that this
         tick cannot take the tank below its lower limit."""

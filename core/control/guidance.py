@@ -74,6 +74,7 @@ class Guidance:
         self.p_t: np.ndarray | None = None
         self.R_t: np.ndarray | None = None
         self.wrench_op = np.zeros(6)
+        self._wrench_op = (0.0,) * 6
         self._v_brake = 0.9 * self.p.max_speed
         self._w_brake = 0.9 * self.p.max_angular_speed
         self._i = dict(speed=0.0, v_cmd=0.0, force=0.0, braking=0.0, has_target=0.0, dist=0.0)
@@ -98,6 +99,7 @@ class Guidance:
             raise ValueError(f"operator wrench must be 6 finite numbers [N; Nm], got {wrench!r}")
         # the simulated hand is held to the same force limit as the tool
         self.wrench_op = np.concatenate((_sat(w[:3], self.p.max_force)[0], _sat(w[3:], self.p.max_moment)[0]))
+        self._wrench_op = tuple(self.wrench_op.tolist())
 
     def on_input(self, payload: dict[str, Any]) -> None:
         if "target" in payload:
@@ -108,33 +110,60 @@ class Guidance:
 
     # ---- the law ------------------------------------------------------------------------------
     def compute(self, obs: Observation) -> np.ndarray:
+        # 3-vectors as Python floats: numpy's per-call overhead exceeds this arithmetic
         p, dyn = self.p, obs.dyn
-        v, w = dyn.v_tcp[:3], dyn.v_tcp[3:]
+        vx, vy, vz, wx, wy, wz = dyn.v_tcp.tolist()
+        cx = cy = cz = 0.0  # v_cmd
         if self.p_t is not None:
-            v_cmd, _ = _sat((p.spring_trans / p.damping_trans) * (self.p_t - dyn.p_tcp), p.max_speed)
-            self._i["dist"] = float(np.linalg.norm(self.p_t - dyn.p_tcp))
-        else:
-            v_cmd = _ZERO3
+            px, py, pz = dyn.p_tcp.tolist()
+            tx, ty, tz = self.p_t.tolist()
+            g = p.spring_trans / p.damping_trans
+            cx, cy, cz = g * (tx - px), g * (ty - py), g * (tz - pz)  # k/d (p_t − p)
+            n = math.sqrt(cx * cx + cy * cy + cz * cz)
+            self._i["dist"] = n / g
+            if n > p.max_speed:  # sat(·, v_max)
+                s = p.max_speed / n
+                cx, cy, cz = cx * s, cy * s, cz * s
+        ox = oy = oz = 0.0  # ω_cmd
         if self.R_t is not None:
-            w_cmd, _ = _sat((p.spring_rot / p.damping_rot) * pin.log3(self.R_t @ dyn.R_tcp.T),
-                            p.max_angular_speed)
-        else:
-            w_cmd = _ZERO3
-        F = p.damping_trans * (v_cmd - v) + self.wrench_op[:3]
-        M = p.damping_rot * (w_cmd - w) + self.wrench_op[3:]
-        speed = math.sqrt(float(v @ v))
+            ox, oy, oz = ((p.spring_rot / p.damping_rot) * pin.log3(self.R_t.dot(dyn.R_tcp.T))).tolist()
+            n = math.sqrt(ox * ox + oy * oy + oz * oz)
+            if n > p.max_angular_speed:
+                s = p.max_angular_speed / n
+                ox, oy, oz = ox * s, oy * s, oz * s
+        d, dr = p.damping_trans, p.damping_rot
+        fx, fy, fz, mx, my, mz = self._wrench_op
+        fx += d * (cx - vx)  # F = d (v_cmd − v) + F_op
+        fy += d * (cy - vy)
+        fz += d * (cz - vz)
+        mx += dr * (ox - wx)
+        my += dr * (oy - wy)
+        mz += dr * (oz - wz)
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         braking = speed > self._v_brake
         if braking:  # brake: stiff extra damping on the speed above v_brake
-            F = F - (p.brake_damping * (speed - self._v_brake) / speed) * v
-        wn = math.sqrt(float(w @ w))
+            b = p.brake_damping * (speed - self._v_brake) / speed
+            fx, fy, fz = fx - b * vx, fy - b * vy, fz - b * vz
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
         if wn > self._w_brake:
-            M = M - (p.brake_damping_rot * (wn - self._w_brake) / wn) * w
-        F, fn = _sat(F, p.max_force)
-        M, _ = _sat(M, p.max_moment)
-        tau = dyn.g + dyn.J_tcp[:3].T @ F + dyn.J_tcp[3:].T @ M - p.joint_damping * obs.dq
+            b = p.brake_damping_rot * (wn - self._w_brake) / wn
+            mx, my, mz = mx - b * wx, my - b * wy, mz - b * wz
+        fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if fn > p.max_force:  # sat(F, F_max)
+            s = p.max_force / fn
+            fx, fy, fz = fx * s, fy * s, fz * s
+        mn = math.sqrt(mx * mx + my * my + mz * mz)
+        if mn > p.max_moment:
+            s = p.max_moment / mn
+            mx, my, mz = mx * s, my * s, mz * s
+        # τ = g + Jᵀ [F; M] − d_q q̇
+        tau = np.array((fx, fy, fz, mx, my, mz)).dot(dyn.J_tcp) + dyn.g - p.joint_damping * obs.dq
         i = self._i
-        i.update(speed=speed, v_cmd=math.sqrt(float(v_cmd @ v_cmd)), force=fn, braking=float(braking),
-                 has_target=float(self.p_t is not None))
+        i["speed"] = speed
+        i["v_cmd"] = math.sqrt(cx * cx + cy * cy + cz * cz)
+        i["force"] = min(fn, p.max_force)
+        i["braking"] = float(braking)
+        i["has_target"] = float(self.p_t is not None)
         return check_finite(tau, self.name)
 
     # ---- Program ------------------------------------------------------------------------------

@@ -17,7 +17,8 @@ import numpy as np
 from core.control import checks
 from core.control.limits import check_finite
 from core.control.pose import CartesianTarget
-from core.control.task_space import NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio
+from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio, ee_errors,
+                                     ee_to_base)
 from core.observation import Observation
 
 Vec6 = tuple[float, float, float, float, float, float]
@@ -32,7 +33,7 @@ class CartesianImpedanceParams:
     null_space: NullSpaceParams = field(default_factory=NullSpaceParams)
     inertia_feedforward: bool = True  # the Λ ẍ_d term
     coriolis_compensation: bool = True  # the C ẋ_d term (as c(q, q̇))
-    refresh_ticks: int = 10  # Λ / null-space projector refresh, ticks
+    refresh_ticks: int = 20  # Λ / null-space projector refresh, ticks
 
     def __post_init__(self):
         validate_stiffness("stiffness", self.stiffness)
@@ -59,7 +60,9 @@ class CartesianImpedance:
         self.K = np.array(self.p.stiffness, dtype=float)
         self._zeta = np.array(self.p.damping_ratio, dtype=float)
         self.D = np.zeros(6)
-        self._f_ee = np.zeros(6)
+        self._f_ee = [0.0] * 6
+        self._xt = [0.0] * 6
+        self._KD = []
         self._started = False
 
     def set_stiffness(self, stiffness) -> None:
@@ -67,6 +70,7 @@ class CartesianImpedance:
         validate_stiffness("stiffness", stiffness)
         self.K = np.array(stiffness, dtype=float)
         self.D = damping_from_ratio(self.K, self._zeta, self.ts.lam_ee_diag)
+        self._KD = list(zip(self.K.tolist(), self.D.tolist()))
 
     def start(self, obs: Observation) -> None:
         self.ts.reset()
@@ -77,27 +81,28 @@ class CartesianImpedance:
         if not self._started:
             self.start(obs)
         dyn, ts = obs.dyn, self.ts
-        count = ts._count
-        ts.update(dyn, target.p, target.R, target.twist)
-        if count % ts.refresh_ticks == 0:
+        if ts.tick(dyn):
             self.D = damping_from_ratio(self.K, self._zeta, ts.lam_ee_diag)
-        f_ee = -(self.K * ts.xt_ee + self.D * ts.xdt_ee)  # K e + D ė, e = −x̃ (eq. 2)
+            self._KD = list(zip(self.K.tolist(), self.D.tolist()))
+        xt, xdt, Rl = ee_errors(dyn, target.p, target.R, target.twist)
+        self._xt = xt
+        f_ee = [k * x + d * v for (k, d), x, v in zip(self._KD, xt, xdt)]  # −(K e + D ė), e = −x̃ (eq. 2)
         self._f_ee = f_ee
-        tau = ts.J_ee.T @ f_ee
-        # F_ff and Λ ẍ_d are base-axes wrenches (eq. 2)
-        ff = target.wrench_ff
+        f = ee_to_base(Rl, f_ee)
+        # F_ff and Λ ẍ_d: base-axes wrenches (eq. 2)
+        if target.wrench_ff is not None:
+            f = [a - b for a, b in zip(f, target.wrench_ff.tolist())]
         if target.accel is not None and self.p.inertia_feedforward:
-            acc = ts.Lam @ target.accel
-            ff = acc if ff is None else ff + acc
-        if ff is not None:
-            tau = tau + dyn.J_tcp.T @ ff
-        tau = tau + (dyn.nle if self.p.coriolis_compensation else dyn.g)  # c ẋ_d (as c(q,q̇)) + g
-        tn = self.null.torque(ts, obs.q, obs.dq)
-        if tn is not None:
-            tau = tau + tn
+            f = [a - b for a, b in zip(f, ts.Lam.dot(target.accel).tolist())]
+        # τ = Jᵀ [F_ff + K e + D ė + Λ ẍ_d] + c (as c(q, q̇) for C ẋ_d) + g
+        tau = (dyn.nle if self.p.coriolis_compensation else dyn.g) - np.array(f).dot(dyn.J_tcp)
+        if self.null.active:
+            tau = tau + self.null.torque(ts, obs.q, obs.dq)
         return check_finite(tau, self.name)
 
     def info(self) -> dict[str, float]:
         ts = self.ts
-        return {"e_pos": float(np.linalg.norm(ts.xt[:3])), "e_rot": float(np.linalg.norm(ts.xt[3:])),
-                "f_imp": float(np.linalg.norm(self._f_ee[:3])), "k_trans": float(self.K[:3].mean())}
+        xt, f = self._xt, self._f_ee
+        return {"e_pos": (xt[0] ** 2 + xt[1] ** 2 + xt[2] ** 2) ** 0.5,
+                "e_rot": (xt[3] ** 2 + xt[4] ** 2 + xt[5] ** 2) ** 0.5,
+                "f_imp": (f[0] ** 2 + f[1] ** 2 + f[2] ** 2) ** 0.5, "k_trans": float(self.K[:3].mean())}

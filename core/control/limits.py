@@ -42,7 +42,7 @@ class NonFiniteCommand(ControllerError):
 def is_finite(x: np.ndarray) -> bool:
     """True if every entry is finite. ``math.isfinite`` of the dot product is one C call; it only
     misreports entries > 1e154 in magnitude as non-finite, which no torque (Nm) ever is."""
-    return math.isfinite(float(x @ x))
+    return math.isfinite(x.dot(x))
 
 
 def check_finite(tau: np.ndarray, who: str = "controller") -> np.ndarray:

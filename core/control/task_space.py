@@ -1,13 +1,18 @@
 """Per-tick task-space quantities shared by the Cartesian controllers.
 
-Everything is expressed in the EE (tool/TCP) frame: with R6 = blockdiag(R, R), J_ee = R6ᵀ J and
-a base-axes wrench f = R6 f_ee, so a diagonal stiffness in tool axes costs one elementwise
-product instead of building R K Rᵀ. τ = Jᵀ f = J_eeᵀ f_ee.
+Everything is expressed in the EE (tool/TCP) frame: with R6 = blockdiag(R, R), a base-axes
+twist v gives v_ee = R6ᵀ v, and an EE-frame wrench f_ee acts as τ = Jᵀ R6 f_ee, so a diagonal
+stiffness in tool axes costs one product per axis instead of building R K Rᵀ.
+
+Cost matters (this runs every 1 ms beside a ~10–20 µs mj_step): numpy's per-call overhead
+(~0.5 µs) exceeds the arithmetic on 3- and 6-vectors many times over, so the per-axis algebra is
+done on Python floats (``tolist()`` is one cheap call) and numpy is kept for the products with
+the 6×7 Jacobian and 7×7 matrices, written ``w.dot(J)`` (= Jᵀ w, ~3× cheaper than ``J.T @ w``).
 
 The operational-space inertia Λ = (J M⁻¹ Jᵀ)⁻¹ (for damping design, acceleration feed-forward
-and the dynamically consistent null-space projector) changes with the configuration only, i.e.
-slowly next to the 1 ms tick; it is refreshed every ``refresh_ticks`` ticks (1 = every tick)
-instead of costing two 7×7 inversions each millisecond.
+and the dynamically consistent null-space projector) depends on the configuration only, i.e.
+changes slowly next to the 1 ms tick; it is refreshed every ``refresh_ticks`` ticks (1 = every
+tick) instead of costing two 7×7 inversions each millisecond.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from core.control import checks
 from core.robot_model import Dynamics
 
 _I7 = np.eye(7)
+_log3 = pin.log3
 
 
 @dataclass(frozen=True)
@@ -48,63 +54,94 @@ def damping_from_ratio(stiffness: np.ndarray, ratio: np.ndarray, lam_diag: np.nd
     return 2.0 * ratio * np.sqrt(stiffness * lam_diag)
 
 
+def ee_errors(dyn: Dynamics, p_d: np.ndarray, R_d: np.ndarray, twist_d) -> tuple[list, list, list]:
+    """(x̃_ee, ẋ̃_ee, R) as Python lists: x̃ = x − x_d (A.2 eq. 7) and ẋ̃ = ẋ − ẋ_d in EE axes
+    (m, rad; m/s, rad/s), and the rows of R_tcp. The rotation error in EE axes is
+    log(R_dᵀ R) = Rᵀ log(R R_dᵀ)."""
+    Rl = dyn.R_tcp.tolist()
+    (a, b, c), (d, e, f), (g, h, i) = Rl
+    px, py, pz = dyn.p_tcp.tolist()
+    qx, qy, qz = p_d.tolist()
+    px, py, pz = px - qx, py - qy, pz - qz
+    vx, vy, vz, wx, wy, wz = (dyn.v_tcp if twist_d is None else dyn.v_tcp - twist_d).tolist()
+    xt = [a * px + d * py + g * pz, b * px + e * py + h * pz, c * px + f * py + i * pz]  # Rᵀ (p − p_d)
+    xt += _log3(R_d.T.dot(dyn.R_tcp)).tolist()
+    xdt = [a * vx + d * vy + g * vz, b * vx + e * vy + h * vz, c * vx + f * vy + i * vz,
+           a * wx + d * wy + g * wz, b * wx + e * wy + h * wz, c * wx + f * wy + i * wz]  # R6ᵀ (ẋ − ẋ_d)
+    return xt, xdt, Rl
+
+
+def ee_to_base(Rl: list, w: list) -> list:
+    """R6 w: an EE-axes 6-vector [f; m] in base axes (list in, list out)."""
+    (a, b, c), (d, e, f), (g, h, i) = Rl
+    fx, fy, fz, mx, my, mz = w
+    return [a * fx + b * fy + c * fz, d * fx + e * fy + f * fz, g * fx + h * fy + i * fz,
+            a * mx + b * my + c * mz, d * mx + e * my + f * mz, g * mx + h * my + i * mz]
+
+
+def base_to_ee(Rl: list, w: list) -> list:
+    """R6ᵀ w: a base-axes 6-vector in EE axes."""
+    (a, b, c), (d, e, f), (g, h, i) = Rl
+    fx, fy, fz, mx, my, mz = w
+    return [a * fx + d * fy + g * fz, b * fx + e * fy + h * fz, c * fx + f * fy + i * fz,
+            a * mx + d * my + g * mz, b * mx + e * my + h * mz, c * mx + f * my + i * mz]
+
+
 class TaskSpace:
-    """Buffers and per-tick EE-frame errors. After :meth:`update`: ``J_ee`` (6, 7), ``xt`` x − x_d
-    (6, base axes: m, rad), ``xt_ee``, ``xdt_ee`` ẋ − ẋ_d (EE axes), ``R6``."""
+    """Refresh schedule of the model-based quantities: call :meth:`tick` once per control tick; it
+    returns True on the ticks that refreshed ``lam_ee_diag`` (diag of Λ in EE axes), ``Lam``
+    (Λ, base axes), ``Minv`` and ``N`` (the dynamically consistent null-space projector)."""
 
     def __init__(self, refresh_ticks: int = 10):
         self.refresh_ticks = refresh_ticks
         self.R6 = np.zeros((6, 6))
-        self.xt = np.zeros(6)
-        self.xt_ee = np.zeros(6)
-        self.xdt_ee = np.zeros(6)
-        self.J_ee = np.zeros((6, 7))
-        self.lam_ee_diag = np.ones(6)  # diag of Λ in EE axes, kg / kg m²
-        self.N = _I7.copy()  # dynamically consistent null-space projector (7, 7)
-        self.Lam = np.eye(6)  # Λ, base axes
+        self.lam_ee_diag = np.ones(6)  # kg / kg m²
+        self.N = _I7.copy()
+        self.Lam = np.eye(6)
+        self.Minv = _I7.copy()
         self._count = 0
 
-    def update(self, dyn: Dynamics, p_d: np.ndarray, R_d: np.ndarray, twist_d) -> None:
-        R = dyn.R_tcp
-        R6 = self.R6
-        R6[:3, :3] = R
-        R6[3:, 3:] = R
-        R6T = R6.T
-        self.J_ee = R6T @ dyn.J_tcp
-        xt = self.xt
-        xt[:3] = dyn.p_tcp - p_d  # A.2 eq. 7: x̃ = x − x_d
-        xt[3:] = pin.log3(R @ R_d.T)
-        self.xt_ee = R6T @ xt
-        self.xdt_ee = R6T @ (dyn.v_tcp if twist_d is None else dyn.v_tcp - twist_d)
-        if self._count % self.refresh_ticks == 0:
+    def tick(self, dyn: Dynamics) -> bool:
+        refresh = self._count % self.refresh_ticks == 0
+        if refresh:
             self.refresh_inertia(dyn)
         self._count += 1
+        return refresh
 
     def refresh_inertia(self, dyn: Dynamics) -> None:
-        J = dyn.J_tcp
-        Minv = np.linalg.inv(dyn.M)
-        Lam = np.linalg.inv(J @ Minv @ J.T)
-        self.Lam = Lam
-        self.lam_ee_diag = np.einsum("ij,ik,kj->j", self.R6, Lam, self.R6)  # diag(R6ᵀ Λ R6)
+        J, R6 = dyn.J_tcp, self.R6
+        R6[:3, :3] = R6[3:, 3:] = dyn.R_tcp
+        Minv = self.Minv = np.linalg.inv(dyn.M)
+        Lam = self.Lam = np.linalg.inv(J @ Minv @ J.T)
+        self.lam_ee_diag = (R6 * (Lam @ R6)).sum(axis=0)  # diag(R6ᵀ Λ R6)
         self.N = _I7 - J.T @ (Lam @ (J @ Minv))  # N = I − Jᵀ Λ J M⁻¹
-        self._inertia_changed = True
 
     def reset(self) -> None:
         self._count = 0
 
 
 class NullSpace:
-    """τ_null = N (K_n (q_n − q) − D_n q̇), N from :class:`TaskSpace` (Nm)."""
+    """τ_null = N (K_n (q_n − q) − D_n q̇), N from :class:`TaskSpace` (Nm).
+
+    Evaluated as N K_n q_n − [K_n N, D_n N] [q; q̇] with the bracket rebuilt when N is refreshed:
+    three numpy calls per tick instead of five."""
 
     def __init__(self, params: NullSpaceParams):
         self.p = params
+        self.active = params.active
+        self._k, self._d = float(params.stiffness), float(params.damping)
         self.q_n: np.ndarray | None = None if params.q_posture is None else np.array(params.q_posture)
+
+        self._N_id = None
 
     def start(self, q: np.ndarray) -> None:
         if self.p.q_posture is None:
             self.q_n = q.copy()
+        self._N_id = None
 
-    def torque(self, ts: TaskSpace, q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
-        if not self.p.active:
-            return None
-        return ts.N @ (self.p.stiffness * (self.q_n - q) - self.p.damping * dq)
+    def torque(self, ts: TaskSpace, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        if ts.N is not self._N_id:  # N was refreshed
+            self._N_id = ts.N
+            self._c0 = ts.N.dot(self._k * self.q_n)
+            self._A = np.hstack((self._k * ts.N, self._d * ts.N))
+        return self._c0 - self._A.dot(np.concatenate((q, dq)))

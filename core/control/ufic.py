@@ -27,6 +27,7 @@ Conventions that differ from the printed equations, and why:
 from __future__ import annotations
 
 import math
+from operator import mul
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +38,8 @@ from core.control.impedance import Vec6, validate_stiffness
 from core.control.limits import MAX_CONTACT_FORCE, check_finite
 from core.control.pose import CartesianTarget, Reorientation, align_to_normal
 from core.control.shaping import ShapingIntegrator, alignment_h, rho_frc_a2
-from core.control.task_space import NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio
+from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, base_to_ee, damping_from_ratio,
+                                     ee_errors, ee_to_base)
 from core.observation import Observation
 
 
@@ -65,7 +67,7 @@ class UFICParams:
     force_tank: TankParams = FORCE_TANK
     null_space: NullSpaceParams = field(default_factory=NullSpaceParams)
     reorientation_time: float = 1.0  # T of eq. 28, s
-    refresh_ticks: int = 10
+    refresh_ticks: int = 20
 
     def __post_init__(self):
         validate_stiffness("K_max", self.K_max)
@@ -102,11 +104,15 @@ class UFIC:
         self.ts = TaskSpace(p.refresh_ticks)
         self.null = NullSpace(p.null_space)
         self._K_max = np.array(p.K_max, dtype=float)
-        self._K_var_t = self._K_max[:3].copy()  # ρ_align scales this (eq. 19)
         self._K_const = np.concatenate((p.K_const_trans, self._K_max[3:]))
         self._zeta = np.array(p.damping_ratio, dtype=float)
-        self._mask = np.array(p.force_axes, dtype=float)
-        self.D = np.zeros(6)
+        self._axes = [i for i in range(6) if p.force_axes[i]]
+        self._K_var6 = self._K_max[:3].tolist() + [0.0] * 3  # ρ_align scales these (eq. 19)
+        self._K_const_l = self._K_const.tolist()
+        self._int_lim = p.integral_limit / p.K_i if p.K_i > 0 else 0.0
+        self._fd_arr, self._fd_list = None, None
+        self._xt = [0.0] * 6
+        self.D = [0.0] * 6
         self.rho_align = ShapingIntegrator(p.rho_align_0, p.rho_min)
         self.reorient = Reorientation(p.reorientation_time)
         self.tank_imp = EnergyTank(p.impedance_tank)
@@ -117,14 +123,14 @@ class UFIC:
         self._started = False
 
     def reset_state(self) -> None:
-        self.integral = np.zeros(6)  # ∫ f̃ dt, N s
+        self.integral = [0.0] * 6  # ∫ f̃ dt, N s (force axes)
         self._theta = 0.0
         self._l_s = 0.0
         self._normal: np.ndarray | None = None
         self._i = dict(rho_align=self.rho_align.rho, rho_frc=1.0, C_align=0.0, lambda_passive=1.0,
                        sigma_imp=1.0, sigma_frc=1.0, beta_imp=1.0, beta_frc=1.0, f_meas=0.0, f_des=0.0,
                        power_frc=0.0, power_var=0.0, reorienting=0.0,
-                       f_frc_cmd=0.0)
+                       f_frc_cmd=0.0, f_d_clamped=0.0)
 
     # ---- inputs -------------------------------------------------------------------------------
     def set_surface(self, normal: np.ndarray | None, theta: float = 0.0, curvature: float = 0.0) -> None:
@@ -159,80 +165,109 @@ class UFIC:
             self.reorient.start(R_d if not self.reorient.active else self.reorient.R_at(obs.t),
                                 self._normal, obs.t)
             self._normal = None
+            info["reorienting"] = 1.0
         if self.reorient.active:
-            R_d = self.reorient.R_at(obs.t)
-        count = ts._count
-        ts.update(dyn, target.p, R_d, target.twist)  # x̃ = x − x_d (eq. 7)
-        if count % ts.refresh_ticks == 0:
-            self.D = damping_from_ratio(self._K_max, self._zeta, ts.lam_ee_diag)
-        xt, xdt = ts.xt_ee, ts.xdt_ee
+            R_d = self.reorient.R_at(obs.t)  # eq. 28–29
+        if ts.tick(dyn):
+            self.D = damping_from_ratio(self._K_max, self._zeta, ts.lam_ee_diag).tolist()
+        # 6-vectors below are Python lists in EE axes (see core.control.task_space)
+        xt, xdt, Rl = ee_errors(dyn, target.p, R_d, target.twist)  # x̃ = x − x_d (eq. 7)
+        self._xt = xt
+        f_ext = base_to_ee(Rl, obs.wrench_ext.tolist())  # environment on tool
 
-        # contact alignment monitoring, eq. 17–21 (f_extᵀ x̃ is frame-invariant: base axes)
-        C, h = alignment_h(float(obs.wrench_ext @ ts.xt), self._theta, self._l_s, p.alpha, p.xi,
-                           p.gamma, p.C_m)
+        # contact alignment monitoring, eq. 17–21
+        C, h = alignment_h(_dot(f_ext, xt), self._theta, self._l_s, p.alpha, p.xi, p.gamma, p.C_m)
         rho_align = self.rho_align.rho if self._rho_pinned else self.rho_align.step(h, dt)
 
-        # force controller, eq. 11–12 (EE frame; robot-on-environment sign, see module doc)
+        # force controller, eq. 11–12 (robot-on-environment sign, see module doc)
         f_d = target.f_d
         if f_d is None:
-            f_d = _ZERO6
-        elif float(f_d @ f_d) > self._fd_max2:
-            f_d = f_d * (MAX_CONTACT_FORCE / math.sqrt(float(f_d @ f_d)))
-        f_meas = -(ts.R6.T @ obs.wrench_ext)
-        f_err = self._mask * (f_d - f_meas)  # f̃
-        rho_frc = rho_frc_a2(float(f_d @ xt), float(xt[2]), p.delta_c)  # eq. 30
-        f_f = rho_frc * (f_d + p.K_p * f_err + p.K_i * self.integral)  # eq. 11, 31
-
-        # energy tanks, eq. 37–45 (force) and 52–63 (impedance)
-        Dxdt = self.D * xdt
-        diss = float(xdt @ Dxdt)  # ẋ̃ᵀ D ẋ̃ ≥ 0, W
-        P_f = float(xdt @ f_f)  # power the force part feeds the robot, W
-        f_var = np.zeros(6)
-        f_var[:3] = -(rho_align * self._K_var_t) * xt[:3]  # −ρ_align K_max x̃ (eq. 19, 56)
-        P_var = float(xdt @ f_var)
+            fd = _ZERO6L
+        elif f_d is self._fd_arr:
+            fd = self._fd_list
+        else:
+            fd = self._check_fd(f_d)
+        rho_frc = rho_frc_a2(_dot(fd, xt), xt[2], p.delta_c)  # eq. 30
+        f_f = list(fd)  # f_d + K_p f̃ + K_i ∫ f̃, with the PI on the force axes only
+        integral = self.integral
+        err = []
+        for i in self._axes:
+            e = fd[i] + f_ext[i]  # f̃ = f_d − f^ee, f^ee = −f_ext
+            err.append(e)
+            f_f[i] += p.K_p * e + p.K_i * integral[i]
+        # energy tanks, eq. 37–45 (force) and 52–63 (impedance): the port powers, W, in one pass
+        #   f_f ← ρ_frc f_f (eq. 31), diss = ẋ̃ᵀ D ẋ̃, P_f = ẋ̃ᵀ f_f, kx = K_max,t x̃ (eq. 19),
+        #   P_var = ẋ̃ᵀ (−ρ_align K_max,t x̃)
+        Dxdt, kx = [], []
+        diss = P_f = kxd = 0.0
+        for i, (v, x, d, k) in enumerate(zip(xdt, xt, self.D, self._K_var6)):
+            ff = f_f[i] = rho_frc * f_f[i]
+            dv = d * v
+            Dxdt.append(dv)
+            kx.append(k * x)
+            diss += v * dv
+            P_f += v * ff
+            kxd += k * x * v
+        P_var = -rho_align * kxd
         if p.use_tanks:
             tf, ti = self.tank_frc, self.tank_imp
             lam = 1.0 if P_f < 0.0 else 0.0  # eq. 38
-            beta_f, beta_i = tf.beta(), ti.beta()
+            sig_f, beta_f = tf.valves()
+            sig_i, beta_i = ti.valves()
             if lam:
-                sig_f = tf.sigma()
                 gain_f = 1.0
                 tf_in = beta_f * (diss - P_f)  # eq. 39, λ = 1
                 diss_i = (1.0 - beta_f) * diss
             else:
-                sig_f = tf.sigma()
                 sig_f *= tf.drain_scale(sig_f * P_f, dt)
                 gain_f = sig_f
-                tf_in = -sig_f * P_f  # u_t,f of eq. 42–43
+                tf_in = -sig_f * P_f  # u_t,f, eq. 42–43
                 diss_i = diss
-            sig_i = ti.sigma()
             sig_i *= ti.drain_scale(sig_i * P_var, dt)
-            ti_in = beta_i * diss_i - sig_i * P_var  # eq. 57, 61–62
             tf.step(tf_in, dt)
-            ti.step(ti_in, dt)
-            f_force = gain_f * f_f  # eq. 73
-            f_var *= sig_i  # eq. 72
-            info.update(lambda_passive=lam, sigma_imp=sig_i, sigma_frc=sig_f, beta_imp=beta_i,
-                        beta_frc=beta_f)
+            ti.step(beta_i * diss_i - sig_i * P_var, dt)  # eq. 57, 61–62
+            info["lambda_passive"] = lam
+            info["sigma_imp"] = sig_i
+            info["sigma_frc"] = sig_f
+            info["beta_imp"] = beta_i
+            info["beta_frc"] = beta_f
         else:
-            f_force = f_f  # eq. 13, 31
+            gain_f = sig_f = sig_i = 1.0  # eq. 13, 31
 
         # anti-windup: integrate only while the force part acts
-        if rho_frc * (info["sigma_frc"] if p.use_tanks else 1.0) > 1e-3:
-            self.integral += f_err * dt
-            lim = p.integral_limit / p.K_i if p.K_i > 0 else 0.0
-            np.clip(self.integral, -lim, lim, out=self.integral)
+        if rho_frc * sig_f > 1e-3:
+            lim = self._int_lim
+            for i, e in zip(self._axes, err):
+                v = integral[i] + e * dt
+                integral[i] = lim if v > lim else (-lim if v < -lim else v)
 
-        f_ee = f_var + f_force - self._K_const * xt - Dxdt  # eq. 72–73
-        tau = ts.J_ee.T @ f_ee + dyn.g
-        tn = self.null.torque(ts, obs.q, obs.dq)
-        if tn is not None:
-            tau = tau + tn
-        info.update(rho_align=rho_align, rho_frc=rho_frc, C_align=C, f_meas=float(f_meas[2]),
-                    f_frc_cmd=float(f_force[2]),
-                    f_des=float(f_d[2]), power_frc=P_f, power_var=P_var,
-                    reorienting=float(self.reorient.active))
+        # eq. 72–73: f = −K_const x̃ − D ẋ̃ − σ ρ_align K_max x̃ + ρ_frc (λ + σ(1 − λ)) f_f
+        s = sig_i * rho_align
+        f_ee = [gain_f * ff - kc * x - dx - s * k for ff, kc, x, dx, k in zip(f_f, self._K_const_l, xt, Dxdt, kx)]
+        tau = np.array(ee_to_base(Rl, f_ee)).dot(dyn.J_tcp) + dyn.g  # τ = Jᵀ R6 f_ee + g
+        if self.null.active:
+            tau = tau + self.null.torque(ts, obs.q, obs.dq)
+        info["rho_align"] = rho_align
+        info["rho_frc"] = rho_frc
+        info["C_align"] = C
+        info["f_meas"] = -f_ext[2]
+        info["f_frc_cmd"] = gain_f * f_f[2]
+        info["f_des"] = fd[2]
+        info["power_frc"] = P_f
+        info["power_var"] = P_var
         return check_finite(tau, self.name)
+
+    def _check_fd(self, f_d: np.ndarray) -> list:
+        """A new f_d array → list, clamped to what the robot can exert (a target beyond it is
+        refused with ValueError by :meth:`CartesianTarget.checked`; in the loop only clamped)."""
+        fd = f_d.tolist()
+        n2 = fd[0] * fd[0] + fd[1] * fd[1] + fd[2] * fd[2]
+        if n2 > self._fd_max2:
+            self._i["f_d_clamped"] = 1.0
+            s = MAX_CONTACT_FORCE / math.sqrt(n2)
+            fd = [s * v for v in fd[:3]] + fd[3:]
+        self._fd_arr, self._fd_list = f_d, fd
+        return fd
 
     def _dt(self, t: float) -> float:
         last = getattr(self, "_t_last", None)
@@ -245,8 +280,8 @@ class UFIC:
     def storage(self, obs: Observation) -> float:
         """A.2 eq. 64/69 storage S_overall = ½ x̃ᵀ K_const x̃ + S_t,i + S_t,f + ½ q̇ᵀ M q̇, J, for
         the pose error of the last tick."""
-        xt = self.ts.xt_ee
-        return float(0.5 * xt @ (self._K_const * xt) + self.tank_imp.energy + self.tank_frc.energy
+        xt = self._xt
+        return float(0.5 * _dot(xt, [k * x for k, x in zip(self._K_const_l, xt)]) + self.tank_imp.energy + self.tank_frc.energy
                      + 0.5 * obs.dq @ obs.dyn.M @ obs.dq)
 
     def info(self) -> dict[str, float]:
@@ -256,4 +291,8 @@ class UFIC:
         return dict(i)
 
 
-_ZERO6 = np.zeros(6)
+_ZERO6L = [0.0] * 6
+
+
+def _dot(a: list, b: list) -> float:
+    return sum(map(mul, a, b))
