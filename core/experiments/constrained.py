@@ -119,6 +119,7 @@ def trial_metrics(r: dict) -> dict:
         out["f_axis_filtered_max"], out["f_axis_filtered_mean"] = float(f.max()), float(f.mean())
         out["v_axis_filtered_min"], out["v_axis_filtered_max"] = float(vz.min()), float(vz.max())
         out["rho_frc_min"] = float(a[:, c.index("rho_frc")].min())
+        out["rho_frc_max"] = float(a[:, c.index("rho_frc")].max())
         out["rho_imp_min"] = float(a[:, c.index("rho_imp")].min())
     return out
 
@@ -225,7 +226,7 @@ def _summary(rows: list[dict]) -> dict:
          "pushed_trials": len(pushed), "pushed_succeeded": sum(m["outcome"] == "succeeded" for m in pushed)}
     for k in ("t_exe", "task_time", "w_norm_mean", "w_norm_max", "w_norm_p95", "v_lin_norm_max",
               "f_axis_filtered_max", "max_force_filtered", "v_axis_filtered_min", "v_axis_filtered_max",
-              "rho_frc_min", "progress"):
+              "rho_frc_min", "rho_frc_max", "progress"):
         s[k] = stats(m.get(k) for m in rnd)
     return s
 
@@ -242,7 +243,7 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     paper = dict(task.paper)
     lo, hi = s["success_ci95"]
     why = f" ({nom['failure_reason']})" if nom.get("failure_reason") else ""
-    L.append(f"| success ({task.goal}) | {nom['outcome']}{why} | {s['succeeded']}/{s['trials']} = "
+    L.append(f"| success: {task.goal} | {nom['outcome']}{why} | {s['succeeded']}/{s['trials']} = "
              f"{100 * s['success_rate']:.0f} % (95 % CI {100 * lo:.0f}–{100 * hi:.0f} %); with a push "
              f"{s['pushed_succeeded']}/{s['pushed_trials']}; failures {s['failure_reasons'] or '–'} | {paper['success']} |")
     L.append(f"| EE angular-velocity norm in the task, mean / 95th pct / max | "
@@ -255,15 +256,15 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     L.append(f"| velocity along EE z in the task, filtered: min / max | {fmt(1e3 * nom['v_axis_filtered_min'] if nom.get('v_axis_filtered_min') is not None else None, '.0f')} / "
              f"{fmt(1e3 * nom['v_axis_filtered_max'] if nom.get('v_axis_filtered_max') is not None else None, '.0f')} mm/s | "
              f"min over trials {fmt(1e3 * s['v_axis_filtered_min']['min'] if s['v_axis_filtered_min']['min'] is not None else None, '.0f')} mm/s | (see the phase plot) |")
-    if "commanded force" in paper:
-        L.append(f"| lowest ρ_frc in the task | {fmt(nom.get('rho_frc_min'), '.2f')} | mean of trial minima "
-                 f"{fmt(s['rho_frc_min']['mean'], '.2f')} | {paper['commanded force']} |")
+    L.append(f"| ρ_frc in the task: min … max | {fmt(nom.get('rho_frc_min'), '.2f')} … {fmt(nom.get('rho_frc_max'), '.2f')} | "
+             f"mean of trial minima {fmt(s['rho_frc_min']['mean'], '.2f')}, maxima {fmt(s['rho_frc_max']['mean'], '.2f')} | "
+             f"{paper.get('commanded force', '–')} |")
     prog_key = task.progress_key
     L.append(f"| final {prog_key.replace('_', ' ')} | {fmt(nom.get(prog_key) * scale if nom.get(prog_key) is not None else None, '.3g')} {unit} | "
              f"– | – |")
     L.append(f"| execution time (incl. approach) | {fmt(nom.get('t_exe'))} s | mean {fmt(s['t_exe']['mean'])} s "
              f"(task phase {fmt(s['task_time']['mean'])} s) | not reported |")
-    L += ["", "Per trial (randomised): ", "",
+    L += ["", "Per trial (0: nominal; odd trials pushed):", "",
           "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | peak filtered force [N] |",
           "|---|---|---|---|---|---|---|---|"]
     for m in rows:
