@@ -71,8 +71,7 @@ class RobotModel:
         M = d.M.copy()
         flat = M.reshape(-1)
         flat[self._lower] = flat[self._upper]
-        pin.updateFramePlacement(m, d, self.tcp_frame)
+        oMf = pin.updateFramePlacement(m, d, self.tcp_frame)  # returns d.oMf[tcp] (indexing it: +1 µs)
         J = pin.getFrameJacobian(m, d, self.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
-        oMf = d.oMf[self.tcp_frame]
         return Dynamics(M=M, nle=d.nle.copy(), g=d.g.copy(), J_tcp=J, p_tcp=oMf.translation.copy(),
-                        R_tcp=oMf.rotation.copy(), v_tcp=J @ dq)
+                        R_tcp=oMf.rotation.copy(), v_tcp=J.dot(dq))  # J.dot: 1 µs less than J @ dq
