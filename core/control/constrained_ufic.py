@@ -158,9 +158,9 @@ class ConstrainedUFIC:
         # J_con M⁻¹ J_freeᵀ f_free: the measured environment forces along the free axes
         f_free = list(f_ext)
         f_free[d] = 0.0
-        free_term = J.dot(Minv_Jc).dot(np.array(ee_to_base(Rl, f_free)))
-        c = dyn.nle - dyn.g
-        lam = Lam_c * (Minv_Jc.dot(tau_rest - c) + free_term + Jdot_qd)
+        free_term = sum(map(mul, J.dot(Minv_Jc).tolist(), ee_to_base(Rl, f_free)))
+        m_c = Minv_Jc.dot(dyn.nle) - Minv_Jc.dot(dyn.g)  # J_con M⁻¹ c, c = nle − g
+        lam = Lam_c * (Minv_Jc.dot(tau_rest) - m_c + free_term + Jdot_qd)
 
         # force control, eq. 19, 22–24
         f_d = 0.0 if target.f_d is None else target.f_d.item(d)
@@ -172,7 +172,7 @@ class ConstrainedUFIC:
         tau = tau_rest + (rho_frc * f_frc) * J_con + dyn.g  # eq. 9, 22
 
         # the same model on the torques applied last tick (τ_measured − g − c)
-        lam_model = Lam_c * (Minv_Jc.dot(obs.tau_measured - dyn.nle) + free_term + Jdot_qd)
+        lam_model = Lam_c * (Minv_Jc.dot(obs.tau_measured) - Minv_Jc.dot(dyn.g) - m_c + free_term + Jdot_qd)
         i = self._i
         i["rho_imp"] = rho_imp
         i["rho_c"] = rho_c

@@ -63,6 +63,8 @@ class CartesianImpedance:
         self._f_ee = [0.0] * 6
         self._xt = [0.0] * 6
         self._KD = []
+        self._accel_ff = self.p.inertia_feedforward
+        self._coriolis = self.p.coriolis_compensation
         self._started = False
 
     def set_stiffness(self, stiffness) -> None:
@@ -88,14 +90,14 @@ class CartesianImpedance:
         self._xt = xt
         f_ee = [k * x + d * v for (k, d), x, v in zip(self._KD, xt, xdt)]  # −(K e + D ė), e = −x̃ (eq. 2)
         self._f_ee = f_ee
-        f = ee_to_base(Rl, f_ee)
+        f = np.array(ee_to_base(Rl, f_ee))  # base axes
         # F_ff and Λ ẍ_d: base-axes wrenches (eq. 2)
         if target.wrench_ff is not None:
-            f = [a - b for a, b in zip(f, target.wrench_ff.tolist())]
-        if target.accel is not None and self.p.inertia_feedforward:
-            f = [a - b for a, b in zip(f, ts.Lam.dot(target.accel).tolist())]
+            f = f - target.wrench_ff
+        if target.accel is not None and self._accel_ff:
+            f = f - ts.Lam.dot(target.accel)
         # τ = Jᵀ [F_ff + K e + D ė + Λ ẍ_d] + c (as c(q, q̇) for C ẋ_d) + g
-        tau = (dyn.nle if self.p.coriolis_compensation else dyn.g) - np.array(f).dot(dyn.J_tcp)
+        tau = (dyn.nle if self._coriolis else dyn.g) - f.dot(dyn.J_tcp)
         if self.null.active:
             tau = tau + self.null.torque(ts, obs.q, obs.dq)
         return check_finite(tau, self.name)
