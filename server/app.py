@@ -19,7 +19,7 @@ from server.db import Database
 from server.routers import faults, health, runs, skills, ws
 from server.security import GuardMiddleware
 from server.service import CellService
-from server.settings import Settings
+from server.settings import Settings, is_loopback
 
 log = logging.getLogger("reconcell.server")
 
@@ -48,6 +48,9 @@ def create_app(settings: Settings, cell_factory=None) -> FastAPI:
                 viewer.stop()
             svc.stop()
             db.close()
+            # uvicorn re-raises SIGTERM right after this, so check here; the event loop's idle
+            # worker threads (AnyIO) end with the loop itself
+            report_threads(ignore=("AnyIO worker thread",))
 
     app = FastAPI(title="reconcell", version="0.1.0", lifespan=lifespan,
                   description="Simulated robotic disassembly workcell: skills, runs, telemetry, faults.")
@@ -55,7 +58,8 @@ def create_app(settings: Settings, cell_factory=None) -> FastAPI:
     origins = settings.dashboard_origins()
     app.add_middleware(CORSMiddleware, allow_origins=sorted(origins), allow_methods=["GET", "POST", "PUT"],
                        allow_headers=["Authorization", "Content-Type"])
-    app.add_middleware(GuardMiddleware, token=settings.token, origins=origins)
+    app.add_middleware(GuardMiddleware, token=settings.token, origins=origins,
+                       loopback_only=is_loopback(settings.host))
     for r in (health.router, skills.router, runs.router, faults.router, ws.router, static.router):
         app.include_router(r)
     app.state.settings = settings
@@ -76,3 +80,22 @@ def serve(host: str | None = None, port: int | None = None, viser_port: int | No
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=log_level,
                 ws_ping_interval=20, ws_ping_timeout=20, ws_per_message_deflate=False,
                 timeout_graceful_shutdown=3)
+    report_threads()
+
+
+def report_threads(grace: float = 2.0, ignore: tuple[str, ...] = ()) -> list[str]:
+    """After shutdown: name any thread still alive (there should be none but the main one)."""
+    import threading
+    import time
+    deadline = time.monotonic() + grace
+    while True:
+        left = [t.name for t in threading.enumerate()
+                if t is not threading.main_thread() and t.is_alive() and t.name not in ignore]
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    if left:
+        log.warning("reconcell: threads still alive after shutdown: %s", ", ".join(left))
+    else:
+        log.info("reconcell: stopped cleanly, no threads left")
+    return left

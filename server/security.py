@@ -30,20 +30,33 @@ def bearer(headers: dict[str, str]) -> str | None:
     return value.strip() if scheme.lower() == "bearer" else None
 
 
-class GuardMiddleware:
-    """Pure ASGI (not BaseHTTPMiddleware) so WebSockets pass through it too and nothing buffers."""
+LOOPBACK_HOSTS = {"127.0.0.1", "localhost", "[::1]", "::1"}
 
-    def __init__(self, app: ASGIApp, token: str | None, origins: set[str]):
-        self.app, self.token, self.origins = app, token, origins
+
+class GuardMiddleware:
+    """Pure ASGI (not BaseHTTPMiddleware) so WebSockets pass through it too and nothing buffers.
+
+    Bound to localhost, the Host header must name localhost too: a page on another site whose
+    name is made to resolve to 127.0.0.1 (DNS rebinding) would otherwise be "same-origin" with
+    the dashboard. Bound to an interface, the dashboard may be reached under any name, so a
+    browser's Origin must match the Host it talks to (or be listed); the token does the rest.
+    """
+
+    def __init__(self, app: ASGIApp, token: str | None, origins: set[str], loopback_only: bool = True):
+        self.app, self.token, self.origins, self.loopback_only = app, token, origins, loopback_only
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] not in ("http", "websocket"):
             return await self.app(scope, receive, send)
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
         origin = headers.get("origin")
+        host = headers.get("host", "")
         is_ws = scope["type"] == "websocket"
         mutating = is_ws or scope.get("method") in MUTATING
-        if origin is not None and mutating and origin not in self.origins:
+        if self.loopback_only and host and host.rsplit(":", 1)[0] not in LOOPBACK_HOSTS:
+            return await self._deny(scope, receive, send, 403, f"host {host} is not allowed (the server is bound to localhost)")
+        own = origin in self.origins or (not self.loopback_only and origin in (f"http://{host}", f"https://{host}"))
+        if origin is not None and mutating and not own:
             return await self._deny(scope, receive, send, 403, f"origin {origin} is not allowed")
         if mutating and self.token:
             given = bearer(headers)

@@ -63,8 +63,8 @@ class Viewer:
         # the panel would cover half of the dashboard's small view: minimised, no branding
         self.server.gui.configure_theme(control_width="small", show_logo=False, show_share_button=False)
         self.server.gui.main_panel.minimize()
-        self.server.initial_camera.position = (1.7, -1.3, 1.15)
-        self.server.initial_camera.look_at = (0.25, 0.0, 0.3)
+        self.server.initial_camera.position = (1.3, -0.95, 0.8)
+        self.server.initial_camera.look_at = (0.35, 0.0, 0.15)
         self._build_static()
         self._build_scene(self.svc.scene)
         self.svc.scene_listeners.append(self._on_scene)

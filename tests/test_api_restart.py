@@ -44,3 +44,46 @@ def test_history_survives_a_restart(tmp_path):
         nxt = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.1}}).json()["id"]
         assert nxt > cut
         _wait(c, nxt)
+
+
+def test_sigterm_stops_cleanly_and_closes_the_run(tmp_path):
+    """`serve()` in its own process, as `reconcell serve` runs it: SIGTERM mid-run."""
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import httpx
+
+    from server.db import Database, RunRow
+    from server.testing import free_port
+
+    port, vport, db = free_port(), free_port(), tmp_path / "sig.db"
+    code = f"from server.app import serve; serve(port={port}, viser_port={vport}, db_url='sqlite:///{db}')"
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).resolve().parent.parent,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                assert proc.poll() is None and time.monotonic() < deadline, "server did not start"
+                time.sleep(0.1)
+        r = httpx.post(f"http://127.0.0.1:{port}/api/skills/guidance/runs", json={"params": {}})
+        assert r.status_code == 202
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read()
+    assert rc in (0, -signal.SIGTERM), err
+    assert "stopped cleanly, no threads left" in err, err
+    d = Database(f"sqlite:///{db}")
+    with d.read() as s:
+        row = s.get(RunRow, r.json()["id"])
+        assert row.status == "aborted" and "shut down" in row.reason
+    d.close()

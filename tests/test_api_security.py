@@ -86,3 +86,35 @@ def test_foreign_origins_are_refused(srv):
                 pass
         assert e.value.response.status_code == 403
     asyncio.run(ws())
+
+
+def test_localhost_server_refuses_foreign_host_names(srv):
+    """DNS rebinding: a foreign name resolving to 127.0.0.1 must not reach the API."""
+    with srv.client() as c:
+        r = c.get("/api/runs", headers={"Host": f"evil.example:{srv.settings.port}"})
+        assert r.status_code == 403 and "host" in r.json()["message"]
+        assert c.get("/api/runs", headers={"Host": f"localhost:{srv.settings.port}"}).status_code == 200
+
+
+def test_guard_on_an_exposed_interface():
+    """The middleware alone (no server bound to 0.0.0.0 in tests): any Host name, but a browser's
+    Origin must match it, and the token is needed to mutate."""
+    import httpx
+    from starlette.applications import Starlette
+    from starlette.responses import PlainTextResponse
+    from starlette.routing import Route
+
+    from server.security import GuardMiddleware
+
+    inner = Starlette(routes=[Route("/x", lambda r: PlainTextResponse("ok"), methods=["GET", "POST"])])
+    app = GuardMiddleware(inner, token=TOKEN, origins=set(), loopback_only=False)
+
+    async def main():
+        auth = {"Authorization": f"Bearer {TOKEN}"}
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://cell.lan:8000") as c:
+            assert (await c.get("/x")).status_code == 200
+            assert (await c.post("/x")).status_code == 401
+            assert (await c.post("/x", headers=auth)).status_code == 200
+            assert (await c.post("/x", headers={**auth, "Origin": "http://cell.lan:8000"})).status_code == 200
+            assert (await c.post("/x", headers={**auth, "Origin": "http://evil.example"})).status_code == 403
+    asyncio.run(main())

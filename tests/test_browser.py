@@ -156,11 +156,11 @@ def test_3d_view_shows_the_robot(page, srv):
             break
         time.sleep(1.0)
     assert ok, why
-    if os.environ.get("RECONCELL_UPDATE_SCREENSHOT") == "1":
-        page.select_option("#skill-select", "test_hold")
-        page.fill("#skill-form input[name=duration]", "1.0")
+    if os.environ.get("RECONCELL_UPDATE_SCREENSHOT") == "1":  # the README's picture: an insertion
+        page.select_option("#skill-select", "insertion")
         page.click("#run-btn")
-        page.wait_for_function("document.getElementById('skill-msg').textContent.includes('succeeded')",
-                               timeout=30_000)
+        page.wait_for_function("!document.getElementById('abort-btn').disabled", timeout=20_000)
+        time.sleep(6.0)  # into the contact phase: forces and the BT's insertion nodes
         DOCS_PNG.parent.mkdir(exist_ok=True)
         page.screenshot(path=str(DOCS_PNG), full_page=True)
+        page.click("#abort-btn")

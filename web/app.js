@@ -6,8 +6,8 @@ import { LivePlot } from "./plots.js";
 
 const $ = (id) => document.getElementById(id);
 const FINAL = new Set(["succeeded", "failed", "aborted"]);
-const WS_FIELDS = "p_tcp,v_tcp,wrench_ext,program,fault,loop,mode,contacts";
-const state = { skills: [], activeRun: null, historyOffset: 0, lastT: null };
+const WS_FIELDS = "p_tcp,v_tcp,wrench_ext,program,fault,loop,mode,contacts,scene";
+const state = { skills: [], activeRun: null, historyOffset: 0, lastT: null, scene: null };
 
 function say(el, text, kind = "info") { el.textContent = text; el.className = `msg ${kind}`; }
 
@@ -28,6 +28,9 @@ const plots = {
 function onSnapshot(s) {
   if (state.lastT !== null && s.t < state.lastT) Object.values(plots).forEach((p) => p.clear()); // scene reset
   state.lastT = s.t;
+  const scene = JSON.stringify(s.scene);
+  if (state.scene !== null && scene !== state.scene) loadFaults().catch(() => {}); // a run or a reset changed it
+  state.scene = scene;
   const w = s.wrench_ext || [], v = s.v_tcp || [], info = (s.program && s.program.info) || {};
   plots.force.push(s.t, [w[0], w[1], w[2], Math.hypot(w[0], w[1], w[2])]);
   plots.z.push(s.t, [s.p_tcp ? s.p_tcp[2] * 1000 : null]);
@@ -93,6 +96,7 @@ async function runSkill() {
     const run = await api("POST", `/api/skills/${encodeURIComponent(s.name)}/runs`, { params: readForm(form) });
     say(msg, `run ${run.id}: ${run.status}…`);
     setActive(run.id);
+    loadHistory();
     watchRun(run.id);
   } catch (e) {
     if (e.status === 422) showFieldErrors(form, e.detail);
