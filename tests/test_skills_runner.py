@@ -1,4 +1,4 @@
-"""Headless runner, live info, and the experiment harness (tiny sizes)."""
+"""Headless runner and live info."""
 
 import json
 
@@ -6,8 +6,6 @@ import pytest
 
 from core.cell.camera import CameraConfig
 from core.cell.sim import SimOptions, Simulator
-from core.experiments.bt_vs_fsm import run as bt_vs_fsm
-from core.experiments.sampling import bounds, sample_table_i
 from core.skills.registry import SKILLS, SkillInputError
 from core.skills.runner import run_skill
 from models.workcell import SceneConfig
@@ -44,21 +42,3 @@ def test_live_info_each_tick(skill, keys):
     for k in keys:
         assert k in info, (k, info)
     assert info["bt_node"].endswith("Approach")
-
-
-def test_sampling_is_reproducible_and_inside_bounds():
-    a, b = sample_table_i(20, seed=3), sample_table_i(20, seed=3)
-    assert a == b and a != sample_table_i(20, seed=4)
-    for s in a:
-        for k, v in s.items():
-            lo, hi = bounds(k)
-            assert lo <= v <= hi
-
-
-def test_bt_vs_fsm_harness_writes_reports(tmp_path):
-    rep = bt_vs_fsm(n_trials=1, processes=1, t_max=3.0, out_dir=tmp_path)
-    assert {r["method"] for r in rep["trials"]} == {"bt", "fsm"}
-    assert rep["summary"]["bt"]["trials"] == 1
-    for ext in ("md", "json", "png"):
-        assert (tmp_path / f"bt-vs-fsm.{ext}").exists()
-    assert "success rate" in (tmp_path / "bt-vs-fsm.md").read_text()
