@@ -20,9 +20,9 @@ the opposite overall sign (the constraint's force on the robot) with the f_free 
 taken literally, f_frc = f_d − λ would add the impedance's push instead of removing it.
 J̇_con q̇ is a backward difference of J_con over the tick.
 
-Telemetry also reports ``lambda_model``: the same model evaluated with the joint torques the
-robot measured (τ_measured − g, i.e. everything applied, τ_frc included) — the model-based
-contact force actually acting, to compare with a force sensor.
+Telemetry (``info()``, evaluated on demand) also reports ``lambda_model``: the same model
+evaluated with the joint torques the robot measured (τ_measured − g, i.e. everything applied,
+τ_frc included) — the model-based contact force actually acting, to compare with a force sensor.
 
 The M_C ẍ̃ + C_C ẋ̃ terms of eq. 13 are not applied (the free-axis references are slow); no
 damping acts on the constrained axis unless ``damping_constrained`` is set (A.3 has none).
@@ -112,6 +112,7 @@ class ConstrainedUFIC:
         self._J_con_prev: np.ndarray | None = None
         self._t_prev: float | None = None
         self._started = False
+        self._model_args = None
         self._i = dict(rho_imp=self.rho_imp.rho, rho_c=1.0, rho_frc=self.rho_imp.rho, lambda_c=0.0,
                        lambda_total=0.0, lambda_model=0.0, f_frc=0.0, f_d=0.0, beta=1.0)
 
@@ -171,19 +172,22 @@ class ConstrainedUFIC:
         f_frc = f_d - lam  # eq. 19
         tau = tau_rest + (rho_frc * f_frc) * J_con + dyn.g  # eq. 9, 22
 
-        # the same model on the torques applied last tick (τ_measured − g − c)
-        lam_model = Lam_c * (Minv_Jc.dot(obs.tau_measured) - Minv_Jc.dot(dyn.g) - m_c + free_term + Jdot_qd)
+        # telemetry only, evaluated in info(): the same model on the torques applied last tick
+        self._model_args = (Lam_c, Minv_Jc, obs.tau_measured, dyn.nle, free_term + Jdot_qd)
         i = self._i
         i["rho_imp"] = rho_imp
         i["rho_c"] = rho_c
         i["rho_frc"] = rho_frc
         i["lambda_c"] = lam
         i["lambda_total"] = lam + rho_frc * f_frc
-        i["lambda_model"] = lam_model
         i["f_frc"] = f_frc
         i["f_d"] = f_d
         i["beta"] = beta
         return check_finite(tau, self.name)
 
     def info(self) -> dict[str, float]:
-        return dict(self._i)
+        i = dict(self._i)
+        if self._model_args is not None:  # λ on τ_measured − g − c = τ_measured − nle
+            Lam_c, Minv_Jc, tau_meas, nle, rest = self._model_args
+            i["lambda_model"] = Lam_c * (Minv_Jc.dot(tau_meas - nle) + rest)
+        return i

@@ -119,6 +119,7 @@ class UFIC:
         self.tank_frc = EnergyTank(p.force_tank)
         self._fd_max2 = MAX_CONTACT_FORCE ** 2
         self._rho_pinned = False
+        self._t_last = -1.0
         self.reset_state()
         self._started = False
 
@@ -270,11 +271,9 @@ class UFIC:
         return fd
 
     def _dt(self, t: float) -> float:
-        last = getattr(self, "_t_last", None)
-        self._t_last = t
-        if last is None or not (0.0 < t - last < 0.1):
-            return 0.001
-        return t - last
+        """Time since the previous compute, s (0.001 on the first call or after a pause)."""
+        last, self._t_last = self._t_last, t
+        return t - last if 0.0 < t - last < 0.1 else 0.001
 
     # ---- telemetry ----------------------------------------------------------------------------
     def storage(self, obs: Observation) -> float:
