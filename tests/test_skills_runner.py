@@ -42,3 +42,13 @@ def test_live_info_each_tick(skill, keys):
     for k in keys:
         assert k in info, (k, info)
     assert info["bt_node"].endswith("Approach")
+
+
+def test_cli_assignments_and_listing():
+    from core.skills.runner import describe_skills, parse_assignments
+    assert parse_assignments(["K_xyz=600", "object=B", "force_limit=null", "use_camera=false"]) == \
+        {"K_xyz": 600, "object": "B", "force_limit": None, "use_camera": False}
+    with pytest.raises(SkillInputError, match="NAME=VALUE"):
+        parse_assignments(["K_xyz"])
+    text = describe_skills()
+    assert "a_rz = 3.228  allowed range [0.0, 5.0]" in text and "unscrewing:" in text

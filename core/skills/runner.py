@@ -13,7 +13,7 @@ from typing import Any, Callable
 
 from core.cell.camera import CameraConfig
 from core.cell.sim import SimOptions, Simulator
-from core.skills.registry import get_skill, parse_params
+from core.skills.registry import SKILLS, SkillInputError, _range_of, get_skill, parse_params
 from models.workcell import SceneConfig
 
 #: skills that read the flange camera
@@ -92,3 +92,39 @@ def run_skill(name: str, params: dict[str, Any] | None = None, json_out: bool = 
               f"{r['d_final'] if r['d_final'] is not None else float('nan'):.4g} {unit}, energy "
               f"{r['energy']:.3f} J, real-time factor {r['real_time_factor']:.1f}")
     return r
+
+
+def parse_assignments(items: list[str]) -> dict[str, Any]:
+    """["K_xyz=600", "object=B", "force_limit=null"] → {"K_xyz": 600, "object": "B", "force_limit": None}.
+    Values are read as JSON literals where they are one (numbers, true/false, null), else as text."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise SkillInputError(f"--param expects NAME=VALUE, got {item!r}")
+        try:
+            out[name.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[name.strip()] = value
+    return out
+
+
+def describe_skills() -> str:
+    """Every skill with its parameters: name, default, range, description (for ``run list``)."""
+    lines = []
+    for name, spec in sorted(SKILLS.items()):
+        lines.append(f"{name}: {spec.description}")
+        for f, info in spec.params_model.model_fields.items():
+            lines.append(f"    {f} = {info.default!r}  {_range_of(spec.params_model, f)}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    """CLI entry (server/cli.py ``reconcell run``): args.skill ("list" lists the skills),
+    args.param (list of NAME=VALUE), args.json, args.plot."""
+    if args.skill == "list":
+        print(describe_skills())
+        return 0
+    r = run_skill(args.skill, parse_assignments(getattr(args, "param", None) or []),
+                  json_out=bool(getattr(args, "json", False)), plot=getattr(args, "plot", None))
+    return 0 if r["outcome"] == "succeeded" else 1
