@@ -101,6 +101,7 @@ def trial_metrics(r: dict) -> dict:
                                  "max_force", "max_force_filtered", "energy", "progress", "offsets",
                                  "push", "t_push", "real_time_factor", "lid_angle", "screw_rise")
            if k in r}
+    out["fixture_state_end"] = r.get("fixture_state")
     out["params"] = {k: r["params"][k] for k in ("f_d", "B", "omega", "S_t", "delta_c") if k in r["params"]}
     tr = r.get("trace")
     on = task_phase(r)
@@ -120,7 +121,15 @@ def trial_metrics(r: dict) -> dict:
         out["v_axis_filtered_min"], out["v_axis_filtered_max"] = float(vz.min()), float(vz.max())
         out["rho_frc_min"] = float(a[:, c.index("rho_frc")].min())
         out["rho_frc_max"] = float(a[:, c.index("rho_frc")].max())
+        out["rho_frc_first_second_max"] = float(a[a[:, c.index("t")] < a[0, c.index("t")] + 1.0, c.index("rho_frc")].max())
         out["rho_imp_min"] = float(a[:, c.index("rho_imp")].min())
+        out["f_axis_filtered_end"] = float(f[-1])
+        if r.get("t_push") is not None:  # the shaping when the push began (t is simulation time)
+            full = np.array(tr["rows"], dtype=float)
+            k = int(np.searchsorted(full[:, c.index("t")], r["t0"] + r["t_push"]))
+            k = min(k, len(full) - 1)
+            out["rho_imp_at_push"] = float(full[k, c.index("rho_imp")])
+            out["rho_frc_at_push"] = float(full[k, c.index("rho_frc")])
     return out
 
 
@@ -276,7 +285,7 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
                  f"{pr} | {push} | {m['outcome']}{why} | {fmt(m.get('t_exe'))} | {fmt(m.get('w_norm_max'), '.3f')} | "
                  f"{fmt(m.get('max_force_filtered'), '.1f')} |")
     L += ["", "## What this says, honestly", ""]
-    L += _honest(task, nom, s)
+    L += _honest(task, nom, s, rows)
     L += ["", "## Settings", "",
           f"Randomisation (seed {task.seed}): fixture `{task.fixture}` moved by (dx, dy) uniform in "
           f"±{OFFSET_HALF_RANGE * 1e3:g} mm (the skill aims at the nominal pose); "
@@ -298,14 +307,57 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     return L
 
 
-def _honest(task: Task, nom: dict, s: dict) -> list[str]:
+def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
     out = []
     w = nom.get("w_norm_max")
     if w is not None:
+        verdict = "≈ 0 as in A.3 Fig. 6" if w < 0.05 else "clearly not ≈ 0 (A.3 Fig. 6: ≈ 0)"
         out.append(f"- Contact kept: in the nominal run the EE angular-velocity norm stays at most {w:.3f} rad/s "
-                   f"(mean {nom['w_norm_mean']:.4f} rad/s), i.e. ≈ 0 as in A.3 Fig. 6.")
+                   f"(mean {nom['w_norm_mean']:.4f} rad/s), {verdict}.")
+    rnd = [m for m in rows if m["label"] == "random" and m.get("w_norm_max") is not None]
+    big = [m for m in rnd if m["w_norm_max"] > 0.1]
+    if rnd:
+        out.append(f"- In {len(big)}/{len(rnd)} randomised trials ‖ω‖ peaked above 0.1 rad/s"
+                   + (f" (trials {', '.join(str(m['index']) for m in big)}; of these "
+                      f"{sum(m['outcome'] == 'succeeded' for m in big)} still succeeded)" if big else "")
+                   + " (when: see the velocity figure).")
     out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
                + (f"; failures: {s['failure_reasons']}." if s['failure_reasons'] else "."))
+    pushed = [m for m in rows if m.get("push")]
+    if pushed:
+        ok = sum(m["outcome"] == "succeeded" for m in pushed)
+        rho = [m["rho_imp_at_push"] for m in pushed if m.get("rho_imp_at_push") is not None]
+        unpushed = [m for m in rows if m["label"] == "random" and not m.get("push")]
+        ok_u = sum(m["outcome"] == "succeeded" for m in unpushed)
+        out.append(f"- Pushes: {ok}/{len(pushed)} pushed trials succeeded, {ok_u}/{len(unpushed)} unpushed ones. "
+                   + (f"When the push began, ρ_imp was {min(rho):.3g} … {max(rho):.3g} (the stiffness shaping "
+                      "of the constraint-based UFIC had not yet ramped up after contact), so the tool was "
+                      "nearly compliant sideways." if rho else ""))
+        if task.name == "unscrewing":
+            stuck = [m for m in pushed if m["outcome"] != "succeeded"
+                     and (m.get("screw_rise") or 0.0) < 1e-3 and (m.get("f_axis_filtered_end") or 0.0) > 5.0
+                     and ((m.get("fixture_state_end") or {}).get("screw_push", 0.0) or 0.0) < 1.0]
+            if stuck:
+                out.append(f"- In {len(stuck)} of the failed pushed trials the bit ended off the 13 mm screw head, "
+                           "still pushing along z on the block beside it (the head felt < 1 N, the driver never "
+                           "triggered, the screw did not move) until the timeout: the skill has no check that the "
+                           "force it feels is on the screw. The simulated head is frictionless and flat (no socket "
+                           "to hold the bit), which makes it easier to knock off than a real bit in a socket.")
+    r0 = nom.get("rho_frc_first_second_max")
+    if r0 is not None and r0 < 0.2:
+        out.append(f"- Force shaping differs from the paper's run: here ρ_frc is at most {r0:.3f} during the first second "
+                   f"after contact and rises to {nom['rho_frc_max']:.2f} only late in the task (nominal figure), so the "
+                   f"commanded force f_d·ρ_frc stays well below f_d = {nom['params']['f_d']:g} N most of the time "
+                   f"(peak filtered force {fmt(nom.get('f_axis_filtered_max'), '.1f')} N). In A.3 Fig. 7/8 the force "
+                   "controller is active from the first contact (≈ 15 N / ≈ 30 N there) and ρ_frc drops, to ≈ 0.6, only "
+                   "later. Why: ρ_imp(0) = 0 (A.3 eq. 17) and it grows as ρ̇ = βρ + ρ_min, 0 → 1 in ≈ ln(1/ρ_min) ≈ 7 s "
+                   "(core/control/shaping.py); the skill switches to the constraint-based UFIC only when its "
+                   "Contact primitive ends (core/skills/constrained.py), so the ramp starts at contact, whereas in "
+                   "A.3 the robot starts in force control before contact.")
+    if task.name == "levering":
+        out.append("- Success is counted when the lid passes 0.35 rad (half its 0.70 rad travel), where the skill stops; "
+                   "the paper's run goes on until the lid is fully open and rests at ≈ 7 N, 0 mm/s — that last branch "
+                   "of the phase plot is therefore absent here.")
     out.append("- The paper shows one run per task and gives no success rate; the randomised success rate is "
                "this project's robustness figure, not a reproduction of a paper number.")
     if task.name == "unscrewing":
