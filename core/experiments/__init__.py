@@ -13,9 +13,6 @@ Experiments (see each module's docstring):
 - ``levering``   (constrained.py) A.3 §IV: levering a lid, randomised trials
 - ``unscrewing`` (constrained.py) A.3 §IV: push-to-start unscrewing, randomised trials
 
-(tactile.py is an earlier draft of the last three by the skills helper, superseded by
-wiping.py and constrained.py and not wired to the CLI.)
-
 Trials run in worker processes (``--workers``), each on a fresh headless Simulator; all random
 choices come from a fixed seed per experiment, so a report is reproducible.
 """

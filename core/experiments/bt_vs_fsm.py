@@ -209,12 +209,9 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
 
 
 def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR, *,
-        t_max: float = T_MAX, checks: bool = True, seed: int = SEED,
-        n_trials: int | None = None, processes: int | None = None) -> dict:
-    """Run the experiment, write the report; returns the report dict.
-    (``n_trials``/``processes`` are accepted as older names of ``trials``/``workers``.)"""
-    n = trials if trials is not None else (n_trials if n_trials is not None else PAPER_TRIALS)
-    workers = processes if processes is not None else workers
+        t_max: float = T_MAX, checks: bool = True, seed: int = SEED) -> dict:
+    """Run the experiment, write the report; returns the report dict."""
+    n = trials if trials is not None else PAPER_TRIALS
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from core.skills.insertion_params import InsertionParams
