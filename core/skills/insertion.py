@@ -123,8 +123,8 @@ class InsertionSkill(SkillProgram):
         self.tree_failure: str | None = None
         self._f_axial = 0.0
         self._depth = self._speed = 0.0
-        self._f_axial_filter = BlackmanFilter(50)
-        self._f_axial_f = 0.0
+        self._push_filter = BlackmanFilter(50)
+        self._push_f = 0.0  # the robot's axial push F_r, eq. 6-filtered, N
         root = build_fsm(self) if p.method == "fsm" else build_bt(self)
         super().__init__(root, p.t_max, p.force_limit if p.force_limit is not None else obj.force_limit,
                          record=record)
@@ -144,11 +144,13 @@ class InsertionSkill(SkillProgram):
         self.estimator = ContactStateEstimator()  # x_z0 recorded at the first update
 
     def insertion_command(self) -> None:
-        """x_d on the hole axis; its depth descends at v_push, at most e_push_max ahead of the TCP
-        and never past the goal; stiffness K_xyz, K_r (Table I); F_ff = ctx.F_ff_ee rotated to base."""
+        """x_d on the hole axis; its depth descends at v_push (v_search while the peg still rests on
+        the board), at most e_push_max ahead of the TCP and never past the goal; stiffness K_xyz, K_r (Table I); F_ff = ctx.F_ff_ee rotated to base."""
         p, c = self.params, self.cmd
         d = self.depth()
-        self.depth_d = min(self.depth_d + p.v_push * 1e-3, d + p.e_push_max, self.depth_goal + 0.002)
+        searching = self.estimator.state == ContactState.SEARCHING and d < self.eps_in  # on the board
+        rate = p.v_search if searching else p.v_push
+        self.depth_d = min(self.depth_d + rate * 1e-3, d + p.e_push_max, self.depth_goal + 0.002)
         c.p_d = self.p_hole + self.depth_d * self.axis_in
         c.R_d = self.approach_pose[1]
         c.K = self.K_insert
@@ -161,17 +163,19 @@ class InsertionSkill(SkillProgram):
         self._depth = float((obs.dyn.p_tcp - self.p_hole) @ self.axis_in)
         self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
         self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
-        self._f_axial_f = self._f_axial_filter.update(self._f_axial)  # eq. 6
+        F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
+        self._push_f = self._push_filter.update(F_r)  # eq. 6
         if self.t_contact is not None:
-            F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object
             self.estimator.update(self.t, self._depth, self._speed, F_r - self._f_axial)  # eq. 9
 
     def guard(self, obs: Observation) -> str | None:
         # A.4 §3.2: the peg sits on the board instead of in the hole (still searching, not past the
-        # entry): stop at 10 N in z
+        # entry): stop at 10 N in z. Checked on the robot's axial push F_r, which a resting peg
+        # balances on average: the measured axial force swings by tens of N while the wiggle
+        # torques rock the peg on the rim (object C: ±60 N raw, > 10 N even filtered).
         if (self.t_contact is not None or self.root.children[1].status == Status.RUNNING) and \
                 self.estimator.state == ContactState.SEARCHING and self._depth < self.eps_in and \
-                self._f_axial_f > self.params.f_search_stop:
+                self._push_f > self.params.f_search_stop:
             return "search_force_limit"
         return None
 

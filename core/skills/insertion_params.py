@@ -46,6 +46,7 @@ class InsertionParams(BaseModel):
     v_contact: float = Field(0.01, ge=0.001, le=0.05, description="descent speed of Contact, m/s")
     f_contact: float = Field(2.0, ge=0.2, le=10.0, description="axial force that ends Contact, N")
     v_push: float = Field(0.02, ge=0.001, le=0.1, description="rate of the target's descent while inserting, m/s")
+    v_search: float = Field(0.002, ge=0.0001, le=0.1, description="rate of the target's descent while the peg still rests on the board (searching), m/s: how fast the push builds up to the 10 N stop")
     e_push_max: float = Field(0.015, ge=0.0, le=0.05, description="largest lead of the target below the TCP, m (bounds the axial spring force to K_xyz·e)")
     f_search_stop: float = Field(10.0, ge=1.0, le=100.0, description="axial force that stops the skill while still searching for the hole, N (A.4 §3.2)")
     force_limit: float | None = Field(None, ge=1.0, le=200.0, description="contact force limit, N; default: the object's (models/parts.py)")
