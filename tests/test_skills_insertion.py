@@ -97,6 +97,13 @@ def test_nominal_insertion_of_A_succeeds_in_sim():
     assert prog.root.status == Status.SUCCESS
 
 
+def test_key_D_goes_in_with_the_fsm_too():
+    prog, _ = _run({**SIM_FEASIBLE, "object": "D", "method": "fsm"})
+    r = prog.result()
+    assert r["outcome"] == "succeeded", r
+    assert r["depth"] >= 0.022
+
+
 def test_five_mm_fixture_offset_makes_it_fail():
     prog, _ = _run(SIM_FEASIBLE, offset=(0.005, 0.0))
     r = prog.result()
