@@ -122,7 +122,7 @@ class InsertionSkill(SkillProgram):
         self.F_ff_ee = np.zeros(6)
         self.tree_failure: str | None = None
         self._f_axial = 0.0
-        self._depth = self._speed = 0.0
+        self._depth = self._speed = self._rel2 = 0.0
         self._push_filter = BlackmanFilter(50)
         self._push_f = 0.0  # the robot's axial push F_r, eq. 6-filtered, N
         root = build_fsm(self) if p.method == "fsm" else build_bt(self)
@@ -160,7 +160,9 @@ class InsertionSkill(SkillProgram):
 
     # ---- SkillProgram hooks -------------------------------------------------------------------
     def before_tree(self, obs: Observation) -> None:
-        self._depth = float((obs.dyn.p_tcp - self.p_hole) @ self.axis_in)
+        rel = obs.dyn.p_tcp - self.p_hole
+        self._depth = float(rel @ self.axis_in)
+        self._rel2 = float(rel @ rel)
         self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
         self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
         F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
@@ -188,8 +190,9 @@ class InsertionSkill(SkillProgram):
         return self.ctrl.torque(obs.q, obs.dq, obs.dyn, self.cmd)
 
     def distance_to_goal(self, obs: Observation) -> float:
-        e = obs.dyn.p_tcp - self.p_goal
-        return math.sqrt(float(e @ e))
+        # |p − p_goal|² with p_goal = p_hole + depth_goal·axis_in, from this tick's (p − p_hole)
+        g = self.depth_goal
+        return math.sqrt(max(self._rel2 - 2.0 * g * self._depth + g * g, 0.0))
 
     def live(self) -> dict[str, float | str]:
         e = self.estimator
