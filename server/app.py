@@ -52,7 +52,7 @@ def create_app(settings: Settings, cell_factory=None) -> FastAPI:
             # worker threads (AnyIO) end with the loop itself
             report_threads(ignore=("AnyIO worker thread",))
 
-    app = FastAPI(title="reconcell", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="reconcell", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Simulated robotic disassembly workcell: skills, runs, telemetry, faults.")
     errors.install(app)
     origins = settings.dashboard_origins()

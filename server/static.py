@@ -16,7 +16,8 @@ from server.errors import not_found
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 #: URL name -> the library's folder of built files (installed by `npm ci` from web/package-lock.json)
-VENDOR = {"uplot": WEB_DIR / "node_modules" / "uplot" / "dist"}
+VENDOR = {"uplot": WEB_DIR / "node_modules" / "uplot" / "dist",
+          "swagger-ui": WEB_DIR / "node_modules" / "swagger-ui-dist"}
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
          ".mjs": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
          ".svg": "image/svg+xml", ".png": "image/png", ".ico": "image/x-icon"}
@@ -42,6 +43,16 @@ def _send(p: Path) -> FileResponse:
 @router.get("/")
 def index():
     return _send(WEB_DIR / "index.html")
+
+
+@router.get("/docs")
+def docs():
+    """Swagger UI from npm (FastAPI's default loads it from a CDN, which fails offline)."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    return get_swagger_ui_html(openapi_url="/openapi.json", title="reconcell API",
+                               swagger_js_url="/vendor/swagger-ui/swagger-ui-bundle.js",
+                               swagger_css_url="/vendor/swagger-ui/swagger-ui.css",
+                               swagger_favicon_url="/vendor/swagger-ui/favicon-32x32.png")
 
 
 @router.get("/favicon.ico")

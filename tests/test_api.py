@@ -53,7 +53,9 @@ def start(c, duration=0.5, **params):
 def test_health_docs_and_state(client):
     h = client.get("/api/health").json()
     assert h["status"] == "ok" and h["cell_running"] and h["mode"] == "realtime"
-    assert client.get("/docs").status_code == 200
+    docs = client.get("/docs")
+    assert docs.status_code == 200 and "/vendor/swagger-ui/swagger-ui-bundle.js" in docs.text  # offline
+    assert client.get("/vendor/swagger-ui/swagger-ui-bundle.js").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
     for p in ("/api/health", "/api/state", "/api/skills", "/api/skills/{name}/runs", "/api/runs",
               "/api/runs/{run_id}", "/api/runs/{run_id}/abort", "/api/runs/{run_id}/telemetry", "/api/faults"):
@@ -201,10 +203,11 @@ def test_slow_websocket_client_does_not_slow_the_others(srv):
             return await asyncio.gather(*[_count_frames(f"{srv.ws_url}/ws/telemetry?rate=30&fields=p_tcp", 2.0)
                                           for _ in range(3)])
         finally:
-            stalled.transport.resume_reading()
-            await stalled.close()
+            stalled.transport.abort()  # and a disconnect without a close handshake
     for n, _ in asyncio.run(main()):
         assert n / 2.0 >= 25
+    with srv.client() as c:  # the server is still well after the abrupt disconnect
+        assert c.get("/api/health").json()["status"] == "ok"
 
 
 def test_telemetry_websocket_rejects_bad_config(srv):

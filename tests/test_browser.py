@@ -12,6 +12,7 @@ import io
 import os
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import numpy as np
 import pytest
@@ -46,15 +47,29 @@ def browser():
         b.close()
 
 
+def _offline(route):
+    """Only this machine answers: the dashboard must work without the internet."""
+    host = urlsplit(route.request.url).hostname
+    if host in ("127.0.0.1", "localhost") or route.request.url.startswith(("data:", "blob:")):
+        return route.continue_()
+    _external.append(route.request.url)
+    return route.abort()
+
+
+_external: list[str] = []
+
+
 @pytest.fixture
 def page(browser, srv):
     ctx = browser.new_context(viewport={"width": 1400, "height": 1100})
+    ctx.route("**/*", _offline)
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     yield pg
     ctx.close()
     assert not errors, errors
+    assert not _external, f"requests leaving the machine: {_external}"
 
 
 def open_dashboard(page, srv, view=False):
@@ -72,6 +87,28 @@ def test_dashboard_loads(page, srv):
     assert float(page.inner_text("#simtime")) > t0  # telemetry is live
     assert page.locator("#plots canvas").count() >= 5
     assert page.inner_text("#prog-name").startswith("hold")
+
+
+def test_plots_do_not_slow_down_over_an_hour(page, srv):
+    open_dashboard(page, srv)
+    # an hour of 30 Hz frames through the real plot objects; drawing the last 10 s window must
+    # cost what it cost at the start
+    cost = page.evaluate("""() => {
+        const p = window.reconcell.plots.force;
+        const time = (n) => { const t0 = performance.now();
+            for (let i = 0; i < n; i++) { p.dirty = true; p.draw(); } return (performance.now() - t0) / n; };
+        for (let i = 0; i < 300; i++) p.push(i / 30, [1, 2, 3, 4]);
+        const first = time(20);
+        for (let i = 300; i < 108000; i++) p.push(i / 30, [Math.sin(i), 2, 3, 4]);
+        return { first, last: time(20), n: p.n, cap: p.cap };
+    }""")
+    assert cost["n"] == cost["cap"] == 300
+    assert cost["last"] < 2.0 * cost["first"] + 1.0, cost
+
+
+def test_api_docs_render_offline(page, srv):
+    page.goto(f"{srv.url}/docs")
+    page.get_by_text("/api/skills/{name}/runs").first.wait_for(timeout=20_000)
 
 
 def test_skill_started_from_its_form_shows_its_outcome(page, srv):

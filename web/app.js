@@ -25,6 +25,9 @@ const plots = {
     { label: "rho_imp", color: "#7f7f7f" }, { label: "rho_c", color: "#bcbd22" }]),
 };
 
+// for diagnostics and the browser tests (the plots' cost after an hour of data)
+window.reconcell = { plots };
+
 function onSnapshot(s) {
   if (state.lastT !== null && s.t < state.lastT) Object.values(plots).forEach((p) => p.clear()); // scene reset
   state.lastT = s.t;
