@@ -53,7 +53,7 @@ class PeakDetector:
     def __init__(self, half_window: int, prominence: float):
         self.m = half_window
         self.prominence = prominence
-        self._buf = np.zeros(2 * half_window + 1)
+        self._buf = [0.0] * (2 * half_window + 1)  # Python floats: max/min of 31 are cheaper than numpy's
         self._i = 0
         self._count = 0
 
@@ -62,14 +62,15 @@ class PeakDetector:
         self._count = 0
 
     def update(self, x: float) -> bool:
-        n = len(self._buf)
-        self._buf[self._i] = x
+        buf = self._buf
+        n = len(buf)
+        buf[self._i] = x
         self._i = (self._i + 1) % n
         if self._count < n:
             self._count += 1
             return False
-        centre = self._buf[(self._i + self.m) % n]  # oldest is at _i; centre is m after it
-        return bool(centre >= self._buf.max() and centre - self._buf.min() >= self.prominence)
+        centre = buf[(self._i + self.m) % n]  # oldest is at _i; centre is m after it
+        return centre >= max(buf) and centre - min(buf) >= self.prominence
 
 
 class ContactStateEstimator:

@@ -14,7 +14,7 @@ class UnscrewingParams(BaseModel):
     delta_c: float = Field(1.8, ge=1e-3, le=100.0, description="margin δ_c of ρ_c (eq. 24), J")
     K_max_trans: float = Field(1500.0, ge=0.0, le=5000.0, description="translational K_max, N/m (A.3 §III-C)")
     K_max_rot: float = Field(200.0, ge=0.0, le=500.0, description="rotational K_max, Nm/rad (A.3 §III-C)")
-    rise_goal: float = Field(0.0249, ge=0.001, le=0.025, description="screw rise that counts as out, m (the thread ends at 25 mm; 0.1 mm allows the thread servo's lag)")
+    rise_goal: float = Field(0.0249, ge=0.001, le=0.025, description="screw rise that counts as out, m (the thread ends at 25 mm; the 20 N push sinks the head 50 µm into the thread servo, so 0.1 mm of tolerance)")
     h_above: float = Field(0.01, ge=0.0, le=0.05, description="Approach ends this far above the screw head, m")
     v_approach: float = Field(0.15, ge=0.01, le=0.5, description="mean TCP speed of Approach, m/s")
     v_contact: float = Field(0.01, ge=0.001, le=0.05, description="descent speed of Contact, m/s")
