@@ -41,6 +41,7 @@ def create_app(settings: Settings, cell_factory=None) -> FastAPI:
                 viewer.start()
                 svc.viewer_port = viewer.port
             app.state.service = svc
+            app.state.viewer = viewer
             app.state.json_cache = ws._JsonCache()
             yield
         finally:

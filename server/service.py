@@ -79,6 +79,7 @@ class CellService:
         self._monitor: threading.Thread | None = None
         self._snap_lock = threading.Lock()
         self._snap: tuple[float, dict] | None = None
+        self.guidance_target: tuple | None = None  # (position, wxyz) of the operator's last pose input
         self.viewer_port: int | None = None  # set by the app once the 3D view listens
         self.scene_listeners: list[Callable[[Any], None]] = []  # the 3D view rebuilds on a new scene
 
@@ -354,6 +355,10 @@ class CellService:
         """A validated GuidanceInput, translated for the guidance controller and forwarded."""
         from server.guidance import to_program_input
         self.send_input(to_program_input(inp))
+        if inp.pose is not None:  # shown as the target frame in the 3D view
+            self.guidance_target = (tuple(inp.pose.position), tuple(inp.pose.wxyz))
+        elif inp.release:
+            self.guidance_target = None
 
     def send_input(self, payload: dict) -> None:
         """Forward operator input (guidance target pose or wrench) to the running program."""
@@ -398,7 +403,8 @@ class CellService:
                 if status not in ("succeeded", "failed", "aborted"):
                     status = "failed"
                 result = ev.get("result") or {}
-                reason = ev.get("reason") or (result.get("reason") if isinstance(result, dict) else None)
+                res = result if isinstance(result, dict) else {}
+                reason = ev.get("reason") or res.get("reason") or res.get("failure_reason")
                 self._finish(a, status, result, reason, t_end=ev.get("t"))
 
     def _finish(self, a: _Active, status: str, result: dict, reason: str | None, t_end: float | None = None) -> None:

@@ -40,6 +40,18 @@ def _quat_mul(a, b):
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
+def _flat_pose(info: dict, key: str):
+    try:
+        pos = tuple(float(info[f"{key}_{a}"]) for a in "xyz")
+    except (KeyError, TypeError, ValueError):
+        return None
+    try:
+        quat = tuple(float(info[f"{key}_q{a}"]) for a in "wxyz")
+    except (KeyError, TypeError, ValueError):
+        quat = (1.0, 0.0, 0.0, 0.0)
+    return pos, quat
+
+
 class Viewer:
     def __init__(self, svc, host: str, port: int):
         self.svc = svc
@@ -191,14 +203,16 @@ class Viewer:
         self.update_ms = (time.perf_counter() - t0) * 1e3
 
     def _update_frames(self, snap: dict, p_tcp: np.ndarray) -> None:
+        """Goal and target frames. Program info is flat numbers, so a program shows them by
+        reporting ``goal_x/y/z`` (+ ``goal_qw/qx/qy/qz``) and ``target_…``; in guidance mode the
+        target is the operator's last input."""
         info = ((snap.get("program") or {}).get("info")) or {}
+        guided = self.svc.guidance_target if self.svc.guidance_state()["active"] else None
         for handle, key in ((self.goal, "goal"), (self.target, "target")):
-            pose = info.get(key) or snap.get(key)
-            ok = isinstance(pose, dict) and "position" in pose
-            handle.visible = ok
-            if ok:
-                handle.position = pose["position"]
-                handle.wxyz = pose.get("wxyz", (1.0, 0.0, 0.0, 0.0))
+            pose = _flat_pose(info, key) or (guided if key == "target" else None)
+            handle.visible = pose is not None
+            if pose is not None:
+                handle.position, handle.wxyz = pose
         if not self._dragging:  # the hand rests on the TCP until the operator grabs it
             self.hand.position = p_tcp
             quat = snap.get("quat_tcp")

@@ -1,0 +1,43 @@
+"""The viser 3D view follows the cell: link frames at the snapshot's poses, the scene rebuilt
+after a reset, the wrench arrow and the guidance target frame."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from server.settings import Settings
+from server.testing import LiveServer, free_port, register_test_skills
+
+
+def _wait(pred, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def test_viewer_tracks_the_cell(tmp_path):
+    register_test_skills()
+    settings = Settings(port=0, viser_port=free_port(), db_url=f"sqlite:///{tmp_path / 'v.db'}")
+    with LiveServer(settings) as srv, srv.client() as c:
+        v = srv.app.state.viewer
+        assert c.get("/api/health").json()["viewer_port"] == settings.viser_port
+        _wait(lambda: v.update_ms > 0)
+        assert v.update_ms < 20  # measured ~1 ms; generous for a loaded CI machine
+        poses = c.get("/api/state").json()["body_poses"]
+        node = v._bodies["panda_link7"]
+        assert np.allclose(node.position, poses["panda_link7"][:3], atol=5e-3)
+        assert c.post("/api/faults", json={"kind": "reset", "task": "insertion_A"}).status_code == 201
+        _wait(lambda: "peg_board" in " ".join(v._bodies) + " ".join(n.name for n in v._static_nodes))
+        # guidance: the operator's target shows as a frame
+        run = c.post("/api/skills/guidance/runs", json={"params": {}}).json()
+        _wait(lambda: c.get(f"/api/runs/{run['id']}").json()["status"] == "running")
+        from server.schemas import GuidanceInput
+        p = np.array(c.get("/api/state").json()["p_tcp"]) + [0, 0.02, 0]
+        srv.service.send_guidance(GuidanceInput.model_validate({"pose": {"position": p.tolist()}}))
+        _wait(lambda: v.target.visible)
+        assert np.allclose(v.target.position, p, atol=1e-6)
+        c.post(f"/api/runs/{run['id']}/abort")
+        _wait(lambda: not v.target.visible)
