@@ -38,6 +38,7 @@ class _Active:
     skill: str
     capture: RunCapture
     submitted_wall: float
+    promoted: bool = False
 
 
 def _cell_api():
@@ -137,6 +138,11 @@ class CellService:
     def invalidate_snapshot(self) -> None:
         with self._snap_lock:
             self._snap = None
+
+    @property
+    def cell_alive(self) -> bool:
+        thread = getattr(self.cell, "_thread", None)
+        return getattr(self.cell, "error", None) is None and (thread is None or thread.is_alive())
 
     @property
     def active_run(self) -> int | None:
@@ -372,6 +378,12 @@ class CellService:
                 now = time.monotonic()
                 self._handle_events(self.cell.poll_events())
                 a = self._active
+                err = getattr(self.cell, "error", None)
+                if a is not None and err is not None:  # the loop died: the run cannot go on
+                    with self._lock:
+                        if self._active is a:
+                            self._finish(a, "failed", {}, f"the cell loop crashed: {err!r}")
+                    continue
                 if a is not None:
                     self._promote(a)
                     if now - last_harvest >= HARVEST_PERIOD:
@@ -383,8 +395,11 @@ class CellService:
                 log.exception("run monitor")
 
     def _promote(self, a: _Active) -> None:
+        if a.promoted:
+            return
         prog = self.snapshot().get("program") or {}
         if prog.get("run_id") == a.run_id and prog.get("status") == "running":
+            a.promoted = True
             with self.db.begin() as s:
                 row = s.get(RunRow, a.run_id)
                 if row is not None and row.status == "queued":

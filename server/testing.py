@@ -23,7 +23,8 @@ from server.settings import Settings
 class HoldParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     duration: float = Field(0.5, ge=0.05, le=30.0, description="how long to hold, s")
-    outcome: str = Field("succeeded", pattern="^(succeeded|failed)$", description="how the run ends")
+    outcome: str = Field("succeeded", pattern="^(succeeded|failed|raise)$",
+                         description="how the run ends (raise: the program throws, a bug in a skill)")
 
 
 class HoldProgram:
@@ -45,6 +46,8 @@ class HoldProgram:
     def tick(self, obs) -> np.ndarray:
         self._last_t = obs.t
         if obs.t - self._t0 >= self.p.duration:
+            if self.p.outcome == "raise":
+                raise RuntimeError("test_hold was asked to raise")
             self._status = self.p.outcome
         return self._hold.tick(obs)
 

@@ -87,3 +87,14 @@ def test_sigterm_stops_cleanly_and_closes_the_run(tmp_path):
         row = s.get(RunRow, r.json()["id"])
         assert row.status == "aborted" and "shut down" in row.reason
     d.close()
+
+
+def test_a_crashing_program_fails_its_run_and_health_says_so(tmp_path):
+    register_test_skills()
+    with LiveServer(Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp_path / 'crash.db'}")) as srv, \
+            srv.client() as c:
+        run = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.1, "outcome": "raise"}}).json()
+        done = _wait(c, run["id"])
+        assert done["status"] == "failed" and "crashed" in done["reason"] and "asked to raise" in done["reason"]
+        h = c.get("/api/health").json()
+        assert h["status"] == "degraded" and not h["cell_running"]

@@ -16,7 +16,7 @@ router = APIRouter(prefix="/api", tags=["cell"])
 @router.get("/health", response_model=HealthOut)
 async def health(svc: CellService = Depends(service)):
     snap = svc.snapshot()
-    alive = bool(getattr(svc.cell, "running", True))
+    alive = svc.cell_alive
     viewer = svc.viewer_port
     return HealthOut(status="ok" if alive else "degraded", cell_running=alive,
                      mode=str(snap.get("mode", getattr(svc.cell, "mode", "?"))), t=float(snap.get("t", 0.0)),
