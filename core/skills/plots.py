@@ -74,11 +74,15 @@ def plot_wiping(prog, result: dict, path: str) -> None:
     t = a[:, c.index("t")]
     w = a[:, c.index("wiping")] > 0
     fig, ax = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-    for k, col in zip("xyz", ("C0", "C1", "C2")):
-        ax[0].plot(t[w], 1e3 * a[w, c.index(k)], color=col, label=f"{k}")
-        ref = "z_surf" if k == "z" else f"{k}_d"
-        ax[0].plot(t[w], 1e3 * a[w, c.index(ref)], color=col, ls="--", label=f"{k} desired" if k != "z" else "surface z")
-    ax[0].set_ylabel("position [mm]")
+    if w.any():
+        i0 = int(np.argmax(w))
+        for k, col in zip("xy", ("C0", "C1")):
+            x0 = a[i0, c.index(k)]
+            ax[0].plot(t[w], 1e3 * (a[w, c.index(k)] - x0), color=col, label=f"{k} − {k}(start)")
+            ax[0].plot(t[w], 1e3 * (a[w, c.index(f"{k}_d")] - x0), color=col, ls="--", label=f"{k}_d")
+        ax[0].plot(t[w], 1e3 * (a[w, c.index("z")] - a[w, c.index("z_surf")]), color="C2",
+                   label="z − surface height (contact: 0)")
+    ax[0].set_ylabel("TCP position [mm]")
     ax[1].plot(t, a[:, c.index("f_meas")], lw=0.5, alpha=0.5, label="f_z measured")
     ax[1].plot(t, a[:, c.index("f_filt")], label="f_z filtered (eq. 6)")
     ax[1].plot(t, a[:, c.index("f_des")], "k--", label="f_d")
