@@ -9,6 +9,7 @@ and the programs) and core.cell.sim.Simulator, they never change them.
 Experiments (see each module's docstring):
 
 - ``bt-vs-fsm``  (bt_vs_fsm.py)   A.1 §III-A: BT insertion vs FSM baseline on object A
+  (``bt-vs-fsm-table1``: the same, sampled around Table I exactly)
 - ``wiping``     (wiping.py)      A.2 §V: wiping / exploration of the curved surface
 - ``levering``   (constrained.py) A.3 §IV: levering a lid, randomised trials
 - ``unscrewing`` (constrained.py) A.3 §IV: push-to-start unscrewing, randomised trials
@@ -25,6 +26,7 @@ from pathlib import Path
 #: name → (module, function); the function is called as f(trials, workers, out_dir) → dict
 EXPERIMENTS: dict[str, tuple[str, str]] = {
     "bt-vs-fsm": ("core.experiments.bt_vs_fsm", "run"),
+    "bt-vs-fsm-table1": ("core.experiments.bt_vs_fsm", "run_table1"),
     "wiping": ("core.experiments.wiping", "run"),
     "levering": ("core.experiments.constrained", "run_levering"),
     "unscrewing": ("core.experiments.constrained", "run_unscrewing"),

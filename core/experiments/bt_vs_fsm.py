@@ -12,7 +12,8 @@ not published). Centre: Table I, except a_rz = 0.5 N·m instead of 3.228 N·m: w
 both methods time out in this simulation (the rigidly held box twists against the walls of its
 0.1 mm hole and only creeps, tests/test_skills_insertion.py), so Table I is not a point where
 the *simulated* baseline succeeds, which is what the paper's distribution was built around.
-The report runs Table I itself as a check and says what happened.
+The report runs Table I itself as a check and says what happened. The variant
+``bt-vs-fsm-table1`` samples around Table I exactly (same σ, same seed), as a second report.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ PAPER_TRIALS = 100
 T_MAX = 15.0  # s per trial (the paper gives none); the nominal trial completes in ≈ 7 s
 REL_SIGMA, PHASE_SIGMA = 0.3, 0.5
 CENTER_OVERRIDE = {"a_rz": 0.5}  # N·m, see the module docstring
+#: report name → centre override; the second samples around Table I itself
+VARIANTS = {NAME: CENTER_OVERRIDE, "bt-vs-fsm-table1": {}}
 PAPER = {"bt_success": 0.30, "fsm_success": 0.21, "time_change": -0.089}
 METHODS = ("bt", "fsm")
 
@@ -43,7 +46,7 @@ def make_specs(samples: list[dict], t_max: float) -> list[TrialSpec]:
             for i, s in enumerate(samples) for m in METHODS]
 
 
-def check_specs(t_max: float, out_dir: Path) -> list[TrialSpec]:
+def check_specs(t_max: float, out_dir: Path, name: str = NAME) -> list[TrialSpec]:
     """Table I itself and the sampling centre, both methods; the centre with A.1 Fig. 3 plots."""
     out = []
     for m in METHODS:
@@ -51,7 +54,7 @@ def check_specs(t_max: float, out_dir: Path) -> list[TrialSpec]:
                              label=f"table_i_{m}"))
         out.append(TrialSpec("insertion", {**CENTER_OVERRIDE, "object": "A", "method": m, "t_max": t_max},
                              index=-1, label=f"centre_{m}",
-                             plot_path=str(out_dir / f"{NAME}_fig3_{m}.png")))
+                             plot_path=str(out_dir / f"{name}_fig3_{m}.png")))
     return out
 
 
@@ -81,15 +84,33 @@ def summarise(rows: list[dict], n: int) -> dict:
     if both:
         tb = stats(by["bt"][i]["t_exe"] for i in both)
         tf = stats(by["fsm"][i]["t_exe"] for i in both)
-        faster = sum(by["bt"][i]["t_exe"] < by["fsm"][i]["t_exe"] for i in both)
+        dt = [by["bt"][i]["t_exe"] - by["fsm"][i]["t_exe"] for i in both]
+        faster = sum(x < -1e-9 for x in dt)
+        ties = sum(abs(x) <= 1e-9 for x in dt)
         out["pairs"].update(t_exe_bt_mean=tb["mean"], t_exe_fsm_mean=tf["mean"],
-                            time_change=tb["mean"] / tf["mean"] - 1.0, bt_faster_count=faster)
+                            time_change=tb["mean"] / tf["mean"] - 1.0, bt_faster_count=faster,
+                            identical_time_count=ties, bt_slower_count=len(dt) - faster - ties,
+                            t_exe_difference_bt_minus_fsm=stats(dt),
+                            completed_before_first_aligned=sum(_before_aligned(by["bt"][i]) for i in both))
+    out["failure_depth_mm"] = {m: stats(1e3 * r["depth"] for r in by[m].values() if r["outcome"] != "succeeded")
+                               for m in METHODS}
     a, b = out["bt"]["t_exe_completed"]["mean"], out["fsm"]["t_exe_completed"]["mean"]
     out["time_change_completed"] = a / b - 1.0 if a and b else None
     return out
 
 
-def _figure(rows: list[dict], s: dict, path: Path) -> None:
+def _before_aligned(r: dict) -> bool:
+    """True when the BT completed before its estimator ever said Aligned: then it never left
+    Wiggle, i.e. it did exactly what the FSM does."""
+    al = [t for t, st in r.get("events", []) if st == "Aligned"]
+    return not al or al[0] >= r["t_exe"]
+
+
+def _centre_text(override: dict) -> str:
+    return ("Table I with " + ", ".join(f"{k} = {v:g}" for k, v in override.items())) if override else "Table I exactly"
+
+
+def _figure(rows: list[dict], s: dict, path: Path, override: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -127,7 +148,7 @@ def _figure(rows: list[dict], s: dict, path: Path) -> None:
     ax[2].set_title("samples completed by both", fontsize=9)
     for a in ax:
         a.grid(alpha=0.3)
-    fig.suptitle("Object A, parameters sampled around A.1 Table I (a_rz centre 0.5 N·m), same samples for both methods",
+    fig.suptitle(f"Object A, parameters sampled around {_centre_text(override)}, same samples for both methods",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -144,10 +165,10 @@ def _rate(m: dict) -> str:
 
 
 def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], timing: dict,
-              settings: dict) -> list[str]:
+              settings: dict, name: str, override: dict, seed: int) -> list[str]:
     bt, fsm, pr = s["bt"], s["fsm"], s["pairs"]
-    L = ["# BT vs FSM insertion, object A (A.1 §III-A), in simulation", ""]
-    L += provenance(NAME, n, workers, SEED, timing) + [""]
+    L = [f"# BT vs FSM insertion, object A (A.1 §III-A), in simulation — centre: {_centre_text(override)}", ""]
+    L += provenance(name, n, workers, seed, timing) + [""]
     L += ["## Result next to the paper", "",
           "| | BT (sim) | FSM (sim) | BT (paper) | FSM (paper) |", "|---|---|---|---|---|",
           f"| success rate | {_rate(bt)} | {_rate(fsm)} | 30 % | 21 % |",
@@ -175,16 +196,36 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
              f"{'The difference is not statistically significant at this sample size' if pr['mcnemar_p'] > 0.05 else 'The paired difference is significant (McNemar p < 0.05)'}.")
     tc = pr.get("time_change")
     if tc is not None:
+        dd = pr["t_exe_difference_bt_minus_fsm"]
         L.append(f"- Time: on samples both completed the BT is {abs(100 * tc):.1f} % "
-                 f"{'faster' if tc < 0 else 'slower'} (paper: 8.9 % faster on completed trials).")
+                 f"{'faster' if tc < 0 else 'slower'} on average (paper: 8.9 % faster on completed trials); "
+                 f"per sample BT faster {pr['bt_faster_count']}, identical {pr['identical_time_count']}, slower "
+                 f"{pr['bt_slower_count']}; BT − FSM median {dd['median']:+.3f} s, range {dd['min']:+.2f} … {dd['max']:+.2f} s.")
+        L.append(f"- Why so little difference: on {pr['completed_before_first_aligned']} of the {pr['both']} samples "
+                 "both completed, the BT finished before its contact-state estimator (A.1 Alg. 1) ever reported "
+                 "Aligned, so it never switched from Wiggle to Push and ran exactly as the FSM; the switch to Push "
+                 "can only matter on the other samples.")
+    fd = s["failure_depth_mm"]["bt"]
+    if fd["n"]:
+        where = "inside the hole" if fd["min"] > 1.0 else "partly before entering the hole"
+        L.append(f"- Failures happen {where}: the failed BT trials stopped at {fd['min']:.1f} … {fd['max']:.1f} mm "
+                 f"depth (median {fd['median']:.1f} mm of 40 mm), by the 40 N force limit (wall forces on the "
+                 "jammed peg) or the timeout (still creeping down).")
     L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
           "distribution (built from the real baseline's successes) is not published, ours is "
           f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "
           "success rate depends mostly on that spread. Only the paired BT-vs-FSM comparison on the "
           "same samples is meaningful.",
-          "- The centre is Table I with a_rz = 0.5 N·m instead of 3.228 N·m. Checks of the unsampled "
-          "points (same timeout):", ""]
-    L += ["| check | method | outcome | t_exe | depth reached |", "|---|---|---|---|---|"]
+          ]
+    if override:
+        L += [f"- The centre is {_centre_text(override)} instead of Table I's a_rz = 3.228 N·m (module "
+              "docstring); the variant `bt-vs-fsm-table1` samples around Table I exactly. Checks of the "
+              "unsampled points (same timeout):", ""]
+    else:
+        L += ["- The centre is Table I exactly. With a_rz = 3.228 N·m the rigidly held box twists against the "
+              "walls of its 0.1 mm hole; see `bt-vs-fsm` (centre a_rz = 0.5 N·m) for the main comparison.", ""]
+    if checks:
+        L += ["| check | method | outcome | t_exe | depth reached |", "|---|---|---|---|---|"]
     for r in checks:
         what = "Table I exactly" if r["label"].startswith("table_i") else "sampling centre (a_rz = 0.5)"
         why = f" ({r['failure_reason']})" if r.get("failure_reason") else ""
@@ -202,23 +243,29 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
           "40 mm deep in the 45 mm hole. Sampled: " + ", ".join(TABLE_I) + ". Every other parameter "
           "at its default (core/skills/insertion_params.py).", ""]
     L += clearance_md(("A",)) + [""] + settings_md(settings) + [""]
-    L += ["## Figures", "", f"![success and times]({NAME}.png)", "",
-          "A.1 Fig. 3 style, the sampling centre, BT and FSM:", "",
-          f"![BT]({NAME}_fig3_bt.png) ![FSM]({NAME}_fig3_fsm.png)", ""]
+    L += ["## Figures", "", f"![success and times]({name}.png)", ""]
+    if checks:
+        L += ["A.1 Fig. 3 style, the sampling centre, BT and FSM:", "",
+              f"![BT]({name}_fig3_bt.png) ![FSM]({name}_fig3_fsm.png)", ""]
     return L
 
 
 def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR, *,
-        t_max: float = T_MAX, checks: bool = True, seed: int = SEED) -> dict:
-    """Run the experiment, write the report; returns the report dict."""
+        t_max: float = T_MAX, checks: bool | None = None, seed: int = SEED, name: str = NAME) -> dict:
+    """Run the experiment ``name`` (a key of VARIANTS), write the report; returns the report dict.
+    ``checks``: also run the unsampled points (default: for the main variant only)."""
+    if name not in VARIANTS:
+        raise ValueError(f"unknown bt-vs-fsm variant {name!r}; known: {', '.join(VARIANTS)}")
+    override = VARIANTS[name]
+    checks = (name == NAME) if checks is None else checks
     n = trials if trials is not None else PAPER_TRIALS
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from core.skills.insertion_params import InsertionParams
-    centre = {**{k: getattr(InsertionParams(), k) for k in TABLE_I}, **CENTER_OVERRIDE}
+    centre = {**{k: getattr(InsertionParams(), k) for k in TABLE_I}, **override}
     samples = sample_table_i(n, seed, REL_SIGMA, PHASE_SIGMA, center=centre)
-    specs = make_specs(samples, t_max) + (check_specs(t_max, out) if checks else [])
-    print(f"{NAME}: {n} samples × 2 methods{' + 4 checks' if checks else ''}, {workers} worker(s)",
+    specs = make_specs(samples, t_max) + (check_specs(t_max, out, name) if checks else [])
+    print(f"{name}: {n} samples × 2 methods{' + 4 checks' if checks else ''}, {workers} worker(s)",
           file=sys.stderr)
     batch = run_trials(specs, workers)
     rows = [r for r in batch.results if r["index"] >= 0]
@@ -226,14 +273,18 @@ def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike 
     s = summarise(rows, n)
     timing = batch.timing()
     settings = sim_settings("insertion_A")
-    _figure(rows, s, out / f"{NAME}.png")
-    report = {"experiment": NAME, "seed": seed, "trials": rows, "checks": chk, "summary": s, "paper": PAPER,
+    _figure(rows, s, out / f"{name}.png", override)
+    report = {"experiment": name, "seed": seed, "trials": rows, "checks": chk, "summary": s, "paper": PAPER,
               "sampling": {"centre": centre, "sigma": table_i_sigma(centre, REL_SIGMA, PHASE_SIGMA),
                            "clip": "InsertionParams bounds (A.1 eq. 10)"},
               "samples": samples, "t_max_s": t_max, "timing": timing, "sim_settings": settings}
-    write(out, NAME, _markdown(n, workers, t_max, s, chk, timing, settings), report)
-    print(f"{NAME}: success BT {100 * s['bt']['success_rate']:.0f} % vs FSM {100 * s['fsm']['success_rate']:.0f} % "
+    write(out, name, _markdown(n, workers, t_max, s, chk, timing, settings, name, override, seed), report)
+    print(f"{name}: success BT {100 * s['bt']['success_rate']:.0f} % vs FSM {100 * s['fsm']['success_rate']:.0f} % "
           f"(paper 30 % vs 21 %), time change on completed {_pct(s['time_change_completed'])} (paper −8.9 %); "
           f"real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
-          f"wrote {out / NAME}.md")
+          f"wrote {out / name}.md")
     return report
+
+
+def run_table1(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR) -> dict:
+    return run(trials, workers, out_dir, name="bt-vs-fsm-table1")
