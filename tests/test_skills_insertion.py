@@ -97,6 +97,17 @@ def test_nominal_insertion_of_A_succeeds_in_sim():
     assert prog.root.status == Status.SUCCESS
 
 
+def test_bt_stops_wiggling_when_aligned_and_beats_the_fsm():
+    """A.1 Fig. 3: same parameters, the BT pushes once aligned (T2) and finishes before the FSM
+    (deterministic simulation: 7.28 s vs 7.90 s measured)."""
+    bt, nodes = _run(SIM_FEASIBLE)
+    fsm, _ = _run({**SIM_FEASIBLE, "method": "fsm"})
+    rb, rf = bt.result(), fsm.result()
+    assert rb["outcome"] == rf["outcome"] == "succeeded"
+    assert "Push" in nodes and any(s == "Aligned" for _, s in rb["events"])
+    assert rb["t_exe"] < rf["t_exe"]
+
+
 def test_key_D_goes_in_with_the_fsm_too():
     prog, _ = _run({**SIM_FEASIBLE, "object": "D", "method": "fsm"})
     r = prog.result()
