@@ -112,6 +112,7 @@ def trial_metrics(r: dict) -> dict:
         out["task_time"] = float(a[-1, c.index("t")] - a[0, c.index("t")])
         out["w_norm_mean"], out["w_norm_max"] = float(w.mean()), float(w.max())
         out["w_norm_p95"] = float(np.percentile(w, 95))
+        out["w_above_0_05_ms"] = float((w > 0.05).sum() * tr["every"])  # ms of task time with ‖ω‖ > 0.05 rad/s
         if "v_lin_norm" in c:
             v = a[:, c.index("v_lin_norm")]
             out["v_lin_norm_mean"], out["v_lin_norm_max"] = float(v.mean()), float(v.max())
@@ -274,8 +275,8 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     L.append(f"| execution time (incl. approach) | {fmt(nom.get('t_exe'))} s | mean {fmt(s['t_exe']['mean'])} s "
              f"(task phase {fmt(s['task_time']['mean'])} s) | not reported |")
     L += ["", "Per trial (0: nominal; odd trials pushed):", "",
-          "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | peak filtered force [N] |",
-          "|---|---|---|---|---|---|---|---|"]
+          "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | time ‖ω‖ > 0.05 rad/s [ms] | peak filtered force [N] |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for m in rows:
         off = next(iter(m.get("offsets", {}).values()), (0.0, 0.0)) if m.get("offsets") else (0.0, 0.0)
         pr = ", ".join(f"{k} {v:.3g}" for k, v in m["params"].items())
@@ -283,6 +284,7 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
         why = f" ({m['failure_reason']})" if m.get("failure_reason") else ""
         L.append(f"| {m['index']}{' (nominal)' if m['label'] == 'nominal' else ''} | {1e3 * off[0]:+.1f}, {1e3 * off[1]:+.1f} | "
                  f"{pr} | {push} | {m['outcome']}{why} | {fmt(m.get('t_exe'))} | {fmt(m.get('w_norm_max'), '.3f')} | "
+                 f"{fmt(m.get('w_above_0_05_ms'), '.0f')} | "
                  f"{fmt(m.get('max_force_filtered'), '.1f')} |")
     L += ["", "## What this says, honestly", ""]
     L += _honest(task, nom, s, rows)
@@ -317,9 +319,12 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
     rnd = [m for m in rows if m["label"] == "random" and m.get("w_norm_max") is not None]
     big = [m for m in rnd if m["w_norm_max"] > 0.1]
     if rnd:
+        dur = [m["w_above_0_05_ms"] for m in rnd if m.get("w_above_0_05_ms") is not None]
         out.append(f"- In {len(big)}/{len(rnd)} randomised trials ‖ω‖ peaked above 0.1 rad/s"
                    + (f" (trials {', '.join(str(m['index']) for m in big)}; of these "
                       f"{sum(m['outcome'] == 'succeeded' for m in big)} still succeeded)" if big else "")
+                   + (f"; ‖ω‖ exceeded 0.05 rad/s for {min(dur):.0f} … {max(dur):.0f} ms of a trial's task phase "
+                      f"(median {float(np.median(dur)):.0f} ms), i.e. the peaks are brief" if dur else "")
                    + " (when: see the velocity figure).")
     out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
                + (f"; failures: {s['failure_reasons']}." if s['failure_reasons'] else "."))
