@@ -34,10 +34,14 @@ from models.fixtures import hole_pose
 from models.parts import OBJECTS
 
 
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False  # shared: nobody may write into it
+
+
 def wiggle_wrench_ee(p: InsertionParams, t: float) -> np.ndarray:
     """F_ff in the EE frame at time t s (A.1 eq. 3): [N, N, N, Nm, Nm, Nm]; z is the constant a_z."""
-    s = np.sin
-    tp = 2 * np.pi * t
+    s = math.sin  # scalars: math is ~10x cheaper than numpy per call
+    tp = 2 * math.pi * t
     return np.array([p.a_x * s(tp * p.f_x + p.phi_x), p.a_y * s(tp * p.f_y + p.phi_y), p.a_z,
                      p.a_rx * s(tp * p.f_rx + p.phi_rx), p.a_ry * s(tp * p.f_ry + p.phi_ry),
                      p.a_rz * s(tp * p.f_rz + p.phi_rz)])
@@ -154,9 +158,9 @@ class InsertionSkill(SkillProgram):
         c.p_d = self.p_hole + self.depth_d * self.axis_in
         c.R_d = self.approach_pose[1]
         c.K = self.K_insert
-        c.v_d = np.zeros(6)
-        R = self.obs.dyn.R_tcp
-        c.F_ff = np.concatenate((R @ self.F_ff_ee[:3], R @ self.F_ff_ee[3:]))
+        c.v_d = _ZERO6
+        # [R f; R m] in one product: R @ [f m] (3×2)
+        c.F_ff = (self.obs.dyn.R_tcp @ self.F_ff_ee.reshape(2, 3).T).T.ravel()
 
     # ---- SkillProgram hooks -------------------------------------------------------------------
     def before_tree(self, obs: Observation) -> None:
@@ -166,7 +170,8 @@ class InsertionSkill(SkillProgram):
         self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
         self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
         F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
-        self._push_f = self._push_filter.update(F_r)  # eq. 6
+        if self.estimator.state == ContactState.SEARCHING:  # only the search stop reads it
+            self._push_f = self._push_filter.update(F_r)  # eq. 6
         if self.t_contact is not None:
             self.estimator.update(self.t, self._depth, self._speed, F_r - self._f_axial)  # eq. 9
 

@@ -13,6 +13,10 @@ import py_trees
 from py_trees.common import Status
 
 
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False  # shared zero wrench/twist: nobody may write into it
+
+
 def min_jerk(s: float) -> float:
     """Min-jerk time scaling, s ∈ [0, 1] → [0, 1]."""
     s = min(max(s, 0.0), 1.0)
@@ -47,7 +51,7 @@ class Approach(py_trees.behaviour.Behaviour):
         cmd.p_d = self.p0 + s * (self.p1 - self.p0)
         cmd.R_d = pin.exp3(s * self.rot) @ self.R0
         cmd.K = c.K_approach
-        cmd.F_ff = np.zeros(6)
+        cmd.F_ff = _ZERO6
         if c.t - self.t_begin < self.T:
             return Status.RUNNING
         d = c.obs.dyn
@@ -69,6 +73,7 @@ class Contact(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self.t_begin = self.ctx.t
         self.p0 = self.ctx.approach_pose[0].copy()
+        self.v_d = np.concatenate((self.ctx.v_contact * self.ctx.axis_in, np.zeros(3)))
 
     def update(self) -> Status:
         c = self.ctx
@@ -76,11 +81,11 @@ class Contact(py_trees.behaviour.Behaviour):
         c.cmd.p_d = self.p0 + travel * c.axis_in
         c.cmd.R_d = c.approach_pose[1]
         c.cmd.K = c.K_approach
-        c.cmd.F_ff = np.zeros(6)
-        c.cmd.v_d = np.concatenate((c.v_contact * c.axis_in, np.zeros(3)))
+        c.cmd.F_ff = _ZERO6
+        c.cmd.v_d = self.v_d
         f_axial = -float(c.obs.wrench_ext[:3] @ c.axis_in)  # environment pushing back, N
         if f_axial > c.f_contact or c.depth() > c.eps_in:
-            c.cmd.v_d = np.zeros(6)
+            c.cmd.v_d = _ZERO6
             c.on_contact()
             return Status.SUCCESS
         if travel - c.h_above > c.contact_max_depth:
