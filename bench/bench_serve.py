@@ -5,7 +5,9 @@ ports, then from this process opens 10 telemetry WebSockets at 30 Hz, one viser 
 WebSocket speaking viser's protocol, so the server really serialises and sends the 3D scene to
 it) and sends 20 REST requests/s. Measured under that load:
 
-* late_fraction — ticks more than 1 ms behind schedule in realtime mode (goal < 0.001)
+* late_fraction — ticks more than 1 ms behind schedule in realtime mode (goal < 0.001); printed
+  beside late_fraction_headless, the same cell alone in its own process just before, because on
+  a shared machine other processes' load dominates both
 * fast_rtf_ratio — real-time factor in fast mode under load / the same cell headless, without
   the server, measured in another subprocess just before (goal ≥ 0.8)
 * rest_p99_ms — 99th percentile REST latency (goal < 50)

@@ -70,7 +70,7 @@ def create_app(settings: Settings, cell_factory=None) -> FastAPI:
 def serve(host: str | None = None, port: int | None = None, viser_port: int | None = None,
           db_url: str | None = None, token: str | None = None, log_level: str = "info") -> None:
     """Run the server until Ctrl-C/SIGTERM. ``None`` arguments fall back to RECONCELL_* env vars,
-    then to the defaults (127.0.0.1:8000, viser on 8080, sqlite:///data/reconcell.db)."""
+    then to the defaults (127.0.0.1:8000, viser on 8080, sqlite:///reconcell.db)."""
     import uvicorn
     settings = Settings.from_env(host=host, port=port, viser_port=viser_port, db_url=db_url, token=token).validate()
     app = create_app(settings)

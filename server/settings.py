@@ -7,7 +7,7 @@ import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-DEFAULT_DB = "sqlite:///data/reconcell.db"
+DEFAULT_DB = "sqlite:///reconcell.db"  # the same default as `reconcell serve --db`
 LOOPBACK_NAMES = {"localhost", "ip6-localhost"}
 
 
