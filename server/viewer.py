@@ -15,6 +15,7 @@ costs 1.5–2.0 ms per call — 2–4× the GIL time taken from the 1 kHz loop, 
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -38,6 +39,14 @@ def _quat_mul(a, b):
     w2, x2, y2, z2 = b
     return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+@functools.lru_cache(maxsize=None)
+def _link_mesh(link: str):
+    """A Panda link's collision STL, loaded once (scene rebuilds reuse it)."""
+    import trimesh
+    from models import panda
+    return trimesh.load(panda.mesh_path(link), force="mesh")
 
 
 def _flat_pose(info: dict, key: str):
@@ -110,8 +119,6 @@ class Viewer:
 
     def _build_scene(self, scene) -> None:
         """(Re)build the bodies of a scene: robot meshes, tool and fixture primitives."""
-        import trimesh
-        from models import panda
         from models.workcell import build_workcell
         sc = self.server.scene
         for h in list(self._bodies.values()) + list(getattr(self, "_static_nodes", [])):
@@ -128,8 +135,7 @@ class Viewer:
                                 wxyz=d.xquat[b])
             (self._static_nodes.append(node) if static else self._bodies.__setitem__(name, node))
             if name in ROBOT_BODIES:
-                mesh = trimesh.load(panda.mesh_path(name), force="mesh")
-                sc.add_mesh_trimesh(f"/world/{name}/mesh", mesh)
+                sc.add_mesh_trimesh(f"/world/{name}/mesh", _link_mesh(name))
                 continue
             for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]):
                 self._add_geom(f"/world/{name}/g{g}", m, g)
