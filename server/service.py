@@ -80,6 +80,7 @@ class CellService:
         self._monitor: threading.Thread | None = None
         self._snap_lock = threading.Lock()
         self._snap: tuple[float, dict] | None = None
+        self._tel_cache: dict[int, tuple[dict, float]] = {}
         self.guidance_target: tuple | None = None  # (position, wxyz) of the operator's last pose input
         self.viewer_port: int | None = None  # set by the app once the 3D view listens
         self.scene_listeners: list[Callable[[Any], None]] = []  # the 3D view rebuilds on a new scene
@@ -247,10 +248,7 @@ class CellService:
                 a.capture.harvest(self.cell.telemetry, float(self.snapshot().get("t", 0.0)))
                 arrays, src = a.capture.arrays(), a.capture.rate_hz
         if a is None:
-            with self.db.read() as s:
-                tel = s.get(TelemetryRow, run_id)
-                arrays = unpack_arrays(tel.data) if tel else {"t": __import__("numpy").zeros(0)}
-                src = tel.rate_hz if tel else 1000.0
+            arrays, src = self._stored_telemetry(run_id)
         known = [k for k in (arrays if len(arrays) > 1 else self.cell.telemetry.fields) if k != "t"]
         if fields:
             bad = [f for f in fields if f not in known]
@@ -267,6 +265,23 @@ class CellService:
         series = {k: _nan_to_none(v) for k, v in series.items()}
         return {"run_id": run_id, "status": row.status, "fields": fields, "rate_hz": got_rate,
                 "source_rate_hz": src, "t": out["t"].round(6).tolist(), "series": series}
+
+    def _stored_telemetry(self, run_id: int) -> tuple[dict, float]:
+        """A finished run's telemetry; the last few are kept unpacked (a plot asks for several
+        field sets or rates of the same run in a row, and a 2-minute run is ~30 MB unpacked)."""
+        import numpy as np
+        hit = self._tel_cache.get(run_id)
+        if hit is not None:
+            return hit
+        with self.db.read() as s:
+            tel = s.get(TelemetryRow, run_id)
+            out = (unpack_arrays(tel.data), tel.rate_hz) if tel else ({"t": np.zeros(0)}, 1000.0)
+        if tel is not None:  # finished runs never change; cache only what exists
+            with self._snap_lock:  # request threads share the cache
+                self._tel_cache[run_id] = out
+                while len(self._tel_cache) > 3:
+                    self._tel_cache.pop(next(iter(self._tel_cache)))
+        return out
 
     # ---- faults & scene -----------------------------------------------------------------------
     def _reset_to(self, task: str, scene, timeout: float = 10.0) -> None:
