@@ -198,6 +198,10 @@ def test_3d_view_shows_the_robot(page, srv):
         page.click("#run-btn")
         page.wait_for_function("!document.getElementById('abort-btn').disabled", timeout=20_000)
         time.sleep(6.0)  # into the contact phase: forces and the BT's insertion nodes
+        close = frame.locator(".mantine-Notification-closeButton")  # viser's "software WebGL" notice
+        if close.count():
+            close.first.click()
+            time.sleep(0.5)
         DOCS_PNG.parent.mkdir(exist_ok=True)
         page.screenshot(path=str(DOCS_PNG), full_page=True)
         page.click("#abort-btn")

@@ -42,7 +42,10 @@ function onSnapshot(s) {
   plots.rho.push(s.t, [info.rho_align, info.rho_frc, info.rho_imp, info.rho_c]);
   $("simtime").textContent = s.t.toFixed(2);
   $("mode").textContent = s.mode || (s.loop && s.loop.mode) || "–";
-  $("rtf").textContent = s.loop ? s.loop.rtf.toFixed(2) : "–";
+  if (s.loop) { // the loop's RTF is per 50 ms window (catch-up bursts show as spikes): smooth it
+    state.rtf = state.rtf === undefined ? s.loop.rtf : 0.9 * state.rtf + 0.1 * s.loop.rtf;
+    $("rtf").textContent = state.rtf.toFixed(2);
+  }
   const p = s.program || {};
   $("prog-name").textContent = `${p.name || "–"} (${p.status || "–"})`;
   $("prog-run").textContent = p.run_id ?? "–";
