@@ -367,3 +367,15 @@ def test_guidance_mode_follows_the_operator(srv, client):
     p1 = np.array(client.get("/api/state").json()["p_tcp"])
     assert np.linalg.norm(p1 - target) < 0.5 * np.linalg.norm(p0 - target), (p0, p1, target)
     assert client.post(f"/api/runs/{run_id}/abort").json()["status"] == "aborted"
+
+
+@pytest.mark.parametrize("method, path", [("POST", "/api/skills/test_hold/runs"), ("POST", "/api/faults"),
+                                          ("PUT", "/api/cell")])
+def test_every_body_endpoint_rejects_bad_bodies(client, method, path):
+    for content, needle in [(b"{nope", "malformed JSON"), (b"[]", ""), (b'"x"', ""), (b"", "")]:
+        r = client.request(method, path, content=content, headers={"content-type": "application/json"})
+        assert r.status_code == 422, (content, r.text)
+        assert r.json()["message"] and needle in r.json()["message"]
+    r = client.request(method, path, json={"mode": "warp", "kind": "warp", "params": {}, "zzz": 1})
+    assert r.status_code == 422 and r.json()["message"]
+    assert client.get("/api/health").json()["mode"] == "realtime" and client.get("/api/health").json()["active_run"] is None

@@ -28,7 +28,7 @@ DOCS_PNG = Path(__file__).resolve().parent.parent / "docs" / "dashboard.png"
 if not Path(CHROMIUM).exists():  # fail loudly: a missing browser must not pass as "skipped"
     raise RuntimeError(f"{CHROMIUM} is missing: apt-get install -y chromium")
 
-sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+from playwright.sync_api import sync_playwright  # noqa: E402  (a dev dependency: no skipping)
 
 
 @pytest.fixture(scope="module")
