@@ -18,6 +18,9 @@ DEFAULT = ContactParams(solref=(0.005, 1.0), solimp=(0.95, 0.99, 0.001, 0.5, 2.0
 
 TOOL_FRICTION = 0.5  # steel/aluminium on aluminium, dry
 FIXTURE_FRICTION = 0.5
+#: wiping pad on the glossy curved surface (A.2 §IV). At 0.5 the 15 N wipe stick-slips into the
+#: force limit ~3 s into the 20 s policy (measured); a cloth pad on lacquer is ≈ 0.2.
+WIPING_FRICTION = 0.2
 TABLE_FRICTION = 0.8
 
 TIMESTEP = 0.001  # s, the 1 kHz control period

@@ -535,7 +535,8 @@ def _wiping_surface(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
     body = spec.worldbody.add_body(name="wiping_surface", pos=list(pos))
     g = body.add_geom(name="wiping_surface", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="wiping_surface",
                       pos=[sx / 2, sy / 2, lo], rgba=[0.75, 0.7, 0.55, 1], group=GROUP_FIXTURE)
-    _material(g, contact.DEFAULT, contact.FIXTURE_FRICTION)
+    _material(g, contact.DEFAULT, contact.WIPING_FRICTION)
+    g.priority = 1  # its friction, not the max with the tool's, decides the pair
 
 
 WIPING_SURFACE = Fixture("wiping_surface", "curved surface of A.2 §IV, 0.26 x 0.51 m, "
