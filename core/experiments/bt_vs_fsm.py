@@ -164,8 +164,28 @@ def _rate(m: dict) -> str:
     return f"{100 * m['success_rate']:.0f} % ({m['succeeded']}/{m['trials']}; 95 % CI {100 * lo:.0f}–{100 * hi:.0f} %)"
 
 
+def _other_variants(name: str, out_dir: Path) -> list[str]:
+    """One line per other variant whose report exists in ``out_dir``, with its headline numbers."""
+    import json
+    out = []
+    for other, ov in VARIANTS.items():
+        f = out_dir / f"{other}.json"
+        if other == name or not f.exists():
+            continue
+        try:
+            d = json.loads(f.read_text())["summary"]
+            out.append(f"- Other variant, centre {_centre_text(ov)} ([{other}]({other}.md), same seed and relative σ): "
+                       f"success BT {100 * d['bt']['success_rate']:.0f} % vs FSM {100 * d['fsm']['success_rate']:.0f} %, "
+                       f"McNemar p = {d['pairs']['mcnemar_p']:.3g}; time change on completed "
+                       f"{_pct(d.get('time_change_completed'))}. Which centre is right is not known (the paper's "
+                       "distribution is unpublished): the BT-vs-FSM difference in this simulation depends on it.")
+        except (KeyError, ValueError, TypeError):
+            continue
+    return out
+
+
 def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], timing: dict,
-              settings: dict, name: str, override: dict, seed: int) -> list[str]:
+              settings: dict, name: str, override: dict, seed: int, out_dir: Path | None = None) -> list[str]:
     bt, fsm, pr = s["bt"], s["fsm"], s["pairs"]
     L = [f"# BT vs FSM insertion, object A (A.1 §III-A), in simulation — centre: {_centre_text(override)}", ""]
     L += provenance(name, n, workers, seed, timing) + [""]
@@ -187,7 +207,7 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
           "",
           f"Paired outcomes over the {n} samples: both succeeded {pr['both']}, only BT {pr['only_bt']}, "
           f"only FSM {pr['only_fsm']}, neither {pr['neither']}; exact McNemar p = {pr['mcnemar_p']:.3g} "
-          "(BT and FSM differ only after the first Aligned estimate, so most samples end the same way).",
+          "(BT and FSM run identically until the BT's first Aligned estimate).",
           ""]
     L += ["## What this says, honestly", ""]
     d_bt, d_fsm = bt["success_rate"], fsm["success_rate"]
@@ -201,7 +221,7 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
                  f"{'faster' if tc < 0 else 'slower'} on average (paper: 8.9 % faster on completed trials); "
                  f"per sample BT faster {pr['bt_faster_count']}, identical {pr['identical_time_count']}, slower "
                  f"{pr['bt_slower_count']}; BT − FSM median {dd['median']:+.3f} s, range {dd['min']:+.2f} … {dd['max']:+.2f} s.")
-        L.append(f"- Why so little difference: on {pr['completed_before_first_aligned']} of the {pr['both']} samples "
+        L.append(f"- Mechanism: on {pr['completed_before_first_aligned']} of the {pr['both']} samples "
                  "both completed, the BT finished before its contact-state estimator (A.1 Alg. 1) ever reported "
                  "Aligned, so it never switched from Wiggle to Push and ran exactly as the FSM; the switch to Push "
                  "can only matter on the other samples.")
@@ -210,20 +230,22 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
         where = "inside the hole" if fd["min"] > 1.0 else "partly before entering the hole"
         L.append(f"- Failures happen {where}: the failed BT trials stopped at {fd['min']:.1f} … {fd['max']:.1f} mm "
                  f"depth (median {fd['median']:.1f} mm of 40 mm), by the 40 N force limit (wall forces on the "
-                 "jammed peg) or the timeout (still creeping down).")
+                 "jammed peg) or the 15 s timeout (not yet 40 mm deep; the paper gives no timeout).")
     L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
           "distribution (built from the real baseline's successes) is not published, ours is "
           f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "
           "success rate depends mostly on that spread. Only the paired BT-vs-FSM comparison on the "
           "same samples is meaningful.",
           ]
+    if out_dir is not None:
+        L += _other_variants(name, out_dir)
     if override:
         L += [f"- The centre is {_centre_text(override)} instead of Table I's a_rz = 3.228 N·m (module "
               "docstring); the variant `bt-vs-fsm-table1` samples around Table I exactly. Checks of the "
               "unsampled points (same timeout):", ""]
     else:
         L += ["- The centre is Table I exactly. With a_rz = 3.228 N·m the rigidly held box twists against the "
-              "walls of its 0.1 mm hole; see `bt-vs-fsm` (centre a_rz = 0.5 N·m) for the main comparison.", ""]
+              "walls of its 0.1 mm hole: in the checks of `bt-vs-fsm` both methods time out at Table I itself.", ""]
     if checks:
         L += ["| check | method | outcome | t_exe | depth reached |", "|---|---|---|---|---|"]
     for r in checks:
@@ -278,7 +300,7 @@ def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike 
               "sampling": {"centre": centre, "sigma": table_i_sigma(centre, REL_SIGMA, PHASE_SIGMA),
                            "clip": "InsertionParams bounds (A.1 eq. 10)"},
               "samples": samples, "t_max_s": t_max, "timing": timing, "sim_settings": settings}
-    write(out, name, _markdown(n, workers, t_max, s, chk, timing, settings, name, override, seed), report)
+    write(out, name, _markdown(n, workers, t_max, s, chk, timing, settings, name, override, seed, out), report)
     print(f"{name}: success BT {100 * s['bt']['success_rate']:.0f} % vs FSM {100 * s['fsm']['success_rate']:.0f} % "
           f"(paper 30 % vs 21 %), time change on completed {_pct(s['time_change_completed'])} (paper −8.9 %); "
           f"real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
