@@ -230,7 +230,7 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
         where = "inside the hole" if fd["min"] > 1.0 else "partly before entering the hole"
         L.append(f"- Failures happen {where}: the failed BT trials stopped at {fd['min']:.1f} … {fd['max']:.1f} mm "
                  f"depth (median {fd['median']:.1f} mm of 40 mm), by the 40 N force limit (wall forces on the "
-                 "jammed peg) or the 15 s timeout (not yet 40 mm deep; the paper gives no timeout).")
+                 f"jammed peg) or the {t_max:g} s timeout (not yet 40 mm deep; the paper gives no timeout).")
     L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
           "distribution (built from the real baseline's successes) is not published, ours is "
           f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "
