@@ -212,3 +212,19 @@ def test_snapshot_is_immutable_and_serialisable(cell):
         snap.t = 5.0
     d = snap.to_dict()
     assert len(d["q"]) == 7 and "panda_link7" in d["body_poses"]
+
+
+def test_nonfinite_state_is_caught_even_though_mujoco_resets_it():
+    """MuJoCo replaces a NaN state by its reference pose with only a warning; the guard must
+    still stop the robot and say why, and stop stepping the untrustworthy state."""
+    sim = Simulator(SceneConfig.for_task("free"))
+    sim.run(10)
+    sim.data.qvel[3] = float("nan")  # what a broken contact solve would leave behind
+    sim.run(5)
+    assert sim.fault is not None and sim.fault.frozen
+    assert "non-finite" in sim.fault.reason
+    t = sim.t
+    q = sim.data.qpos.copy()
+    sim.run(10)
+    assert sim.t == pytest.approx(t + 0.01)  # time goes on (the loop keeps its pace) ...
+    assert np.array_equal(sim.data.qpos, q)  # ... the state does not

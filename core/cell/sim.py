@@ -27,7 +27,7 @@ from models.fixtures import FIXTURES
 from models.workcell import FT_SITE, SceneConfig, build_workcell
 
 _PERF = time.perf_counter
-_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_NO_STATE: dict[str, float] = {}
 BRAKE_DAMPING = 300.0  # Nms/rad per joint while the robot is stopped
 
 
@@ -94,7 +94,18 @@ class Simulator:
         self._camera = RayCamera(m, self.options.camera)
         self._guard = InstabilityGuard(self.options.guard)
         self._pushes: list[_Push] = []
-        self._badqacc = 0
+        d = self.data
+        # Views into MjData, fetched once: each attribute access builds a new numpy wrapper
+        # (d.warning[i] alone costs 2 µs), and the tick reads these every 1 ms.
+        self._qpos7, self._qvel7, self._ctrl7 = d.qpos[:7], d.qvel[:7], d.ctrl[:7]
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._tau_view = d.sensordata[self._tau_adr:self._tau_adr + 7]
+        self._ft_view = d.sensordata[self._ft_force:self._ft_force + 6]
+        self._ft_xmat = d.site_xmat[self._ft_site]
+        # MuJoCo silently resets the state when it meets a bad qpos/qvel/qacc; these say it did.
+        self._warnings = tuple(d.warning[int(w)] for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
+                                                            mujoco.mjtWarning.mjWARN_BADQVEL,
+                                                            mujoco.mjtWarning.mjWARN_BADQACC))
         mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
         mujoco.mj_forward(m, self.data)
         self.fault: Fault | None = None
@@ -155,8 +166,7 @@ class Simulator:
         centre of mass, r_tcp: TCP, both constant in the site frame), i.e. one constant 6×9 map.
         The tool's inertial forces are not removed (≲ 0.3 N at the accelerations of the skills).
         """
-        d = self.data
-        x = np.concatenate((d.sensordata[self._ft_force:self._ft_force + 6], R_site.T @ self._tool_weight))
+        x = np.concatenate((self._ft_view, R_site.T @ self._tool_weight))
         y = (self._ft_map @ x).reshape(2, 3)
         return (y @ R_site.T).reshape(-1)
 
@@ -183,14 +193,12 @@ class Simulator:
         return out
 
     def observe(self) -> Observation:
-        d = self.data
-        q = d.qpos[:7].copy()
-        dq = d.qvel[:7].copy()
+        q = self._qpos7.copy()
+        dq = self._qvel7.copy()
         dyn = self.robot.compute(q, dq)
-        return Observation(t=float(d.time), q=q, dq=dq,
-                           tau_measured=d.sensordata[self._tau_adr:self._tau_adr + 7].copy(),
-                           wrench_ext=self._wrench_ext(d.site_xmat[self._ft_site].reshape(3, 3)), dyn=dyn,
-                           fixture_state=self.fixture_state() if self._fixtures else {},
+        return Observation(t=self.data.time, q=q, dq=dq, tau_measured=self._tau_view.copy(),
+                           wrench_ext=self._wrench_ext(self._ft_xmat.reshape(3, 3)), dyn=dyn,
+                           fixture_state=self.fixture_state() if self._fixtures else _NO_STATE,
                            depth=self._camera.latest)
 
     @property
@@ -216,27 +224,31 @@ class Simulator:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
             self.program.start(obs)
             self._started = True
-            tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
+            try:
+                tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
+            except NonFiniteCommand:  # even holding is impossible: the state itself is broken
+                self.stop("non-finite simulator state (the hold command is not finite)", frozen=True)
+                return obs
         self.tau_cmd = tau
         info = self.program.info()
         t2 = _PERF()
-        d.ctrl[:7] = tau
+        self._ctrl7[:] = tau
         if self._pushes:
             self._apply_pushes()
         for fx in self._fixtures:
             fx.pre_step(d)
         mujoco.mj_step(m, d)
         t3 = _PERF()
-        reason = self._guard.check_state(d.qpos, d.qvel)
-        if reason is None and d.warning[_BADQACC].number != self._badqacc:
-            # MuJoCo found the accelerations unstable and silently reset the state itself
-            self._badqacc = d.warning[_BADQACC].number
-            reason = "simulator instability: MuJoCo reset the state after a bad acceleration"
+        reason = self._guard.check_state(self._qpos, self._qvel)
+        w = self._warnings
+        if reason is None and (w[0].number or w[1].number or w[2].number):
+            reason = ("simulator instability: MuJoCo met a non-finite or huge qpos/qvel/qacc and "
+                      "reset the state")
         if reason is None and self.fault is None:
             reason = self._guard.check_command(tau, self.dt, obs.dyn.v_tcp)
         if reason is not None and self.fault is None:
             self.stop(reason, frozen="non-finite" in reason)
-        self._camera.tick(m, d, float(d.time))
+        self._camera.tick(m, d, d.time)
         t4 = _PERF()
         self.telemetry.write(np.concatenate(([obs.t], obs.q, obs.dq, tau, obs.dyn.p_tcp, obs.dyn.v_tcp,
                                              obs.wrench_ext)), info)
