@@ -8,6 +8,7 @@ the MjData it owns, except tests that read it.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -25,6 +26,11 @@ from core.observation import Observation
 from core.robot_model import RobotModel
 from models.fixtures import FIXTURES
 from models.workcell import FT_SITE, SceneConfig, build_workcell
+
+log = logging.getLogger(__name__)
+# MuJoCo prints its warnings and appends them to MUJOCO_LOG.TXT in the working directory; route
+# them to logging instead (the guard turns the ones that matter into a fault).
+mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo: %s", msg))
 
 _PERF = time.perf_counter
 _NO_STATE: dict[str, float] = {}
