@@ -27,6 +27,7 @@ def sim_settings(task: str) -> dict:
     tool_body = m.body("tool").id
     tool_bodies = {b for b in range(m.nbody) if _ancestor(m, b, tool_body)}
     tool_mu, fix_mu = set(), set()
+    tool_g, fix_g = [], []
     for g in range(m.ngeom):
         if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
             continue
@@ -34,8 +35,23 @@ def sim_settings(task: str) -> dict:
         mu = round(float(m.geom_friction[g, 0]), 4)
         if b in tool_bodies:
             tool_mu.add(mu)
+            tool_g.append(g)
         elif b != 0 and m.body_rootid[b] != m.body_rootid[tool_body]:  # not world, not robot
             fix_mu.add(mu)
+            fix_g.append(g)
+    pair_mu = set()  # effective sliding μ of tool–fixture geom pairs (MuJoCo's priority/max rule)
+    for a in tool_g:
+        for b in fix_g:
+            if not ((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])):
+                continue
+            pa, pb = int(m.geom_priority[a]), int(m.geom_priority[b])
+            hi = a if pa > pb else (b if pb > pa else None)
+            cond = int(m.geom_condim[hi]) if hi is not None else max(int(m.geom_condim[a]), int(m.geom_condim[b]))
+            if cond == 1:
+                pair_mu.add(0.0)  # frictionless contact
+            else:
+                pair_mu.add(round(float(m.geom_friction[hi, 0]) if hi is not None
+                                  else max(float(m.geom_friction[a, 0]), float(m.geom_friction[b, 0])), 4))
     return {
         "task_scene": task, "tool": scene.tool, "fixtures": list(scene.fixtures),
         "timestep_s": float(o.timestep),
@@ -43,6 +59,7 @@ def sim_settings(task: str) -> dict:
         "solver": mujoco.mjtSolver(o.solver).name, "cone": mujoco.mjtCone(o.cone).name,
         "solver_iterations": int(o.iterations), "noslip_iterations": int(o.noslip_iterations),
         "tool_geom_friction": sorted(tool_mu), "fixture_geom_friction": sorted(fix_mu),
+        "tool_fixture_pair_friction": sorted(pair_mu),
         "friction_rule": "MuJoCo uses the larger μ of the two geoms (unless one has priority)",
         "tight_fit_solref": list(contact.TIGHT_FIT.solref), "tight_fit_solimp": list(contact.TIGHT_FIT.solimp),
         "default_solref": list(contact.DEFAULT.solref), "default_solimp": list(contact.DEFAULT.solimp),
@@ -72,7 +89,8 @@ def settings_md(s: dict) -> list[str]:
         f"| integrator / solver / cone | {s['integrator']} / {s['solver']} ({s['solver_iterations']} it.) / {s['cone']} |",
         f"| noslip iterations | {s['noslip_iterations']} |",
         f"| friction μ, tool geoms | {', '.join(f'{x:g}' for x in s['tool_geom_friction'])} |",
-        f"| friction μ, fixture geoms | {', '.join(f'{x:g}' for x in s['fixture_geom_friction'])} ({s['friction_rule']}) |",
+        f"| friction μ, fixture geoms | {', '.join(f'{x:g}' for x in s['fixture_geom_friction'])} |",
+        f"| **effective μ of tool–fixture contacts** | {', '.join(f'{x:g}' for x in s['tool_fixture_pair_friction'])} ({s['friction_rule']}; condim 1 = frictionless) |",
         f"| contact solref/solimp, tight fits | {tuple(s['tight_fit_solref'])} / {tuple(s['tight_fit_solimp'])} |",
         f"| contact solref/solimp, fixtures | {tuple(s['default_solref'])} / {tuple(s['default_solimp'])} |",
         f"| scene | tool `{s['tool']}`, fixtures {', '.join(f'`{f}`' for f in s['fixtures'])} |",

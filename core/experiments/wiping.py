@@ -75,6 +75,15 @@ def metrics(r: dict) -> dict:
     out["force_mae_shaped_N"], out["force_rmse_shaped_N"] = float(np.abs(es).mean()), float(np.sqrt((es ** 2).mean()))
     out["force_mae_shaped_filtered_N"] = float(np.abs(eff).mean())
     out["force_rmse_shaped_filtered_N"] = float(np.sqrt((eff ** 2).mean()))
+    f = col["f_meas"]
+    out["raw_below_1N_fraction"] = float((f < 1.0).mean())  # ticks without (much) contact force
+    out["raw_force_p5_p95_N"] = [float(np.percentile(f, 5)), float(np.percentile(f, 95))]
+    if len(f) > 256:
+        x = f - f.mean()
+        spec = np.abs(np.fft.rfft(x))
+        fr = np.fft.rfftfreq(len(x), float(np.median(np.diff(col["t"]))))
+        spec[fr < 1.0] = 0.0
+        out["raw_force_peak_hz"] = float(fr[int(spec.argmax())])
     for k in ("tank_imp", "tank_frc", "rho_align", "rho_frc"):
         out[f"{k}_range"] = [float(col[k].min()), float(col[k].max())]
     out["tank_imp_start_end"] = [float(col["tank_imp"][0]), float(col["tank_imp"][-1])]
@@ -153,7 +162,10 @@ def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: di
           f"{_rng(nom.get('rho_frc_range'), '.3f')} | 0 … 1, fluctuating |",
           f"| peak contact force norm, raw / filtered | {fmt(nom.get('max_force'), '.1f')} / "
           f"{fmt(nom.get('max_force_filtered'), '.1f')} N | – (lateral friction forces up to ≈ 10 N) |",
-          f"| fraction of wiping time below 1 N (contact lost) | {fmt(nom.get('contact_lost_fraction'), '.3f')} | – |",
+          f"| fraction of wiping time below 1 N: filtered force / raw ticks | {fmt(nom.get('contact_lost_fraction'), '.3f')} / "
+          f"{fmt(nom.get('raw_below_1N_fraction'), '.3f')} | – |",
+          f"| raw force 5th … 95th percentile; dominant frequency | {_rng(nom.get('raw_force_p5_p95_N'), '.1f')} N; "
+          f"{fmt(nom.get('raw_force_peak_hz'), '.0f')} Hz | – |",
           f"| camera frames used | {nom.get('camera_frames_used')} (3 Hz) | 3 FPS |", ""]
     more = rows[1:]
     if more:
@@ -169,19 +181,21 @@ def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: di
         ok = [m for m in more if m["outcome"] == "succeeded"]
         L += ["", f"{len(ok)}/{len(more)} offset trials completed the 20 s policy.", ""]
     L += ["## What this says, honestly", ""]
-    L += _honest(nom)
+    L += _honest(nom, settings)
     L += ["", "## Settings", "",
           "Policy and gains: A.2 §IV and Table I (core/skills/wiping_params.py, core.control.ufic.UFICParams): "
           "K_max = diag[1000, 1000, 10, 200, 200, 200], C_m = 0.9, (α, ξ, γ) = (1, 0.08, 10), K_p = 0.6, "
           "K_i = 0.3, δ_c = 0.04 m, tanks x_t,i(0) = 7, S̄_t,i = 32 J, x_t,f(0) = 2, S̄_t,f = 2 J, lower limits 1 J. "
           "The flange camera is MuJoCo ray casting processed at 3 Hz (A.2: 3 FPS); the surface is a height "
-          "field (models/CONTACT.md §5), μ 0.5, contact DEFAULT. No insertion clearance is involved.", ""]
+          "field (models/CONTACT.md §5), wiper–surface μ "
+          f"{', '.join(f'{x:g}' for x in settings['tool_fixture_pair_friction'])}, contact DEFAULT. "
+          "No insertion clearance is involved.", ""]
     L += settings_md(settings)
     L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
     return L
 
 
-def _honest(nom: dict) -> list[str]:
+def _honest(nom: dict, settings: dict | None = None) -> list[str]:
     out = []
     if nom["outcome"] != "succeeded":
         out.append(f"- The nominal run did **not** complete the 20 s policy: it stopped with "
@@ -195,9 +209,31 @@ def _honest(nom: dict) -> list[str]:
                    "the paper's z error is against its desired motion, so the z numbers are not the same quantity.")
     fm = nom.get("force_mae_shaped_N")
     if fm is not None:
-        out.append(f"- Force MAE against 15 N·ρ_frc is {fm:.2f} N (paper ≈ 2 N). The raw F/T of stiff "
-                   "simulated contacts carries sliding-friction and impact spikes that a real sensor's bandwidth "
-                   "smooths; the eq. 6-filtered figure is given next to it.")
+        ff = nom.get("force_mae_shaped_filtered_N")
+        out.append(f"- Force MAE against 15 N·ρ_frc is {fm:.2f} N raw, {fmt(ff)} N after the eq. 6 filter "
+                   "(paper ≈ 2 N; the paper does not say whether its figure is filtered).")
+        lo = nom.get("raw_below_1N_fraction")
+        if lo is not None and lo > 0.1:
+            out.append(f"- The raw 1 kHz force is not a steady push: {100 * lo:.0f} % of the wiping ticks read below 1 N "
+                       f"and the 95th percentile is {nom['raw_force_p5_p95_N'][1]:.0f} N, with a dominant frequency of "
+                       f"{fmt(nom.get('raw_force_peak_hz'), '.0f')} Hz: the rigid simulated wiper chatters on the surface "
+                       "(touches for a tick or two, leaves, returns), and only its average is ≈ 15 N. The raw "
+                       "force errors therefore measure this contact artefact, not the force controller; the "
+                       "filtered ones are the comparable figures. (A.2's pad and F/T sensor are not modelled.)")
+    ti, tf = nom.get("tank_imp_start_end"), nom.get("tank_frc_range")
+    if ti:
+        trend = "rises" if ti[1] > ti[0] else "falls"
+        out.append(f"- Impedance tank: S_t,i {trend} from {ti[0]:.2f} J to {ti[1]:.2f} J and stays below its 32 J limit "
+                   f"(max {nom['tank_imp_range'][1]:.2f} J); in the paper it stays below 32 J and *decreases* "
+                   "(friction losses on its high-friction surface)" + (", so the trend differs." if trend == "rises" else "."))
+    if tf:
+        out.append(f"- Force tank: S_t,f stays within {tf[0]:.3f} … {tf[1]:.3f} J (limit 2 J, lower 1 J); the paper's stays at 2 J"
+                   + ("." if tf[0] > 1.99 else f"; here it dips by {2.0 - tf[0]:.3f} J at most."))
+    if settings:
+        mu = ", ".join(f"{x:g}" for x in settings["tool_fixture_pair_friction"])
+        out.append(f"- Friction: the simulated wiper–surface contact has μ = {mu} (models/CONTACT.md); A.2 calls its "
+                   "surface high-friction, with lateral forces up to ≈ 10 N. The friction sets the lateral forces, "
+                   "the x/y tracking errors and the tank's losses, so those depend on this choice.")
     out.append("- One run is one run: the paper's figures are from a single 20 s execution too, so neither "
                "has an error bar; the offset trials (with --trials > 1) show the spread in this simulation.")
     return out
