@@ -68,6 +68,12 @@ def metrics(r: dict) -> dict:
     out["samples"] = int(w.sum())
     out["motion_mae_mm"] = (1e3 * np.abs(e[ok]).mean(axis=0)).tolist()
     out["motion_rmse_mm"] = (1e3 * np.sqrt((e[ok] ** 2).mean(axis=0))).tolist()
+    anchor = float(r["params"].get("rho_anchor", 0.1))
+    stiff = ok & (col["rho_align"] >= anchor)  # not re-anchored: x_d is the policy itself
+    out["re_anchored_fraction"] = float((col["rho_align"] < anchor).mean())
+    if stiff.any():
+        out["motion_mae_mm_aligned"] = (1e3 * np.abs(e[stiff]).mean(axis=0)).tolist()
+        out["motion_rmse_mm_aligned"] = (1e3 * np.sqrt((e[stiff] ** 2).mean(axis=0))).tolist()
     ef = col["f_meas"] - col["f_des"]
     es = col["f_meas"] - col["f_des"] * col["rho_frc"]
     eff = col["f_filt"] - col["f_des"] * col["rho_frc"]
@@ -149,6 +155,9 @@ def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: di
           "| quantity | simulation (nominal run) | paper (A.2 §V) |", "|---|---|---|",
           f"| motion MAE x / y / z | {_v3(nom.get('motion_mae_mm'))} mm | 9 / 8 / 4 mm |",
           f"| motion RMSE x / y / z | {_v3(nom.get('motion_rmse_mm'))} mm | 10 / 10 / 6 mm |",
+          f"| motion MAE x / y / z, only while ρ_align ≥ ρ_anchor (policy not re-anchored) | "
+          f"{_v3(nom.get('motion_mae_mm_aligned'))} mm | – |",
+          f"| motion RMSE x / y / z, only while ρ_align ≥ ρ_anchor | {_v3(nom.get('motion_rmse_mm_aligned'))} mm | – |",
           f"| force MAE, vs 15 N·ρ_frc (raw / eq. 6-filtered) | {fmt(nom.get('force_mae_shaped_N'))} / "
           f"{fmt(nom.get('force_mae_shaped_filtered_N'))} N | ≈ 2 N |",
           f"| force RMSE, vs 15 N·ρ_frc (raw / filtered) | {fmt(nom.get('force_rmse_shaped_N'))} / "
@@ -207,6 +216,11 @@ def _honest(nom: dict, settings: dict | None = None) -> list[str]:
         out.append(f"- Motion MAE is {cmp[0]} / {cmp[1]} / {cmp[2]} the paper's 9 / 8 / 4 mm (x / y / z). The z error "
                    "here is the TCP height over the true surface, which contact makes small by construction; "
                    "the paper's z error is against its desired motion, so the z numbers are not the same quantity.")
+    ra = nom.get("re_anchored_fraction")
+    if ra is not None:
+        out.append(f"- x_d is the policy as the skill runs it (A.2 Alg. 1): while ρ_align < ρ_anchor the policy restarts "
+                   f"from the actual pose, so the x/y error is ≈ 0 by construction then — here {100 * ra:.0f} % of the "
+                   "wiping time. The row 'only while ρ_align ≥ ρ_anchor' leaves those ticks out.")
     fm = nom.get("force_mae_shaped_N")
     if fm is not None:
         ff = nom.get("force_mae_shaped_filtered_N")
@@ -259,7 +273,7 @@ def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike 
     write(out, NAME, _markdown(n, workers, rows, timing, settings, figs), report)
     nom = rows[0]
     print(f"{NAME}: nominal {nom['outcome']} ({nom.get('failure_reason') or 'ok'}); motion MAE "
-          f"{_v3(nom.get('motion_mae_mm'))} mm (paper 9/8/4), force MAE {fmt(nom.get('force_mae_shaped_N'))} N "
-          f"(paper ≈ 2); real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
+          f"{_v3(nom.get('motion_mae_mm'))} mm (paper 9/8/4), force MAE {fmt(nom.get('force_mae_shaped_N'))} N raw, "
+          f"{fmt(nom.get('force_mae_shaped_filtered_N'))} N filtered (paper ≈ 2); real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
           f"wrote {out / NAME}.md")
     return report
