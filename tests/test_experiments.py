@@ -106,3 +106,19 @@ def test_cli_entry_runs_a_constrained_experiment(tmp_path):
     assert "angular-velocity" in md and "real-time factor" in md
     for f in data["figures"]:
         assert _png_ok(tmp_path / f)
+
+
+def test_wiping_metrics_from_a_short_wipe():
+    if "wiping" not in SKILLS:
+        pytest.skip("wiping not in the registry yet")
+    from core.experiments.wiping import metrics
+    r = run_trial(TrialSpec("wiping", {"duration": 1.0}, trace_every=1))
+    m = metrics(r)
+    assert m["samples"] > 500 and len(m["motion_mae_mm"]) == 3 and len(m["motion_rmse_mm"]) == 3
+    assert all(a <= b + 1e-9 for a, b in zip(m["motion_mae_mm"], m["motion_rmse_mm"]))  # MAE ≤ RMSE
+    lo, hi = m["tank_imp_range"]
+    assert 1.0 - 1e-9 <= lo <= hi <= 32.0 + 1e-9  # A.2 tank bounds
+    lo, hi = m["tank_frc_range"]
+    assert 1.0 - 1e-9 <= lo <= hi <= 2.0 + 1e-9
+    assert m["force_mae_shaped_filtered_N"] >= 0 and 0.0 <= m["raw_below_1N_fraction"] <= 1.0
+    json.dumps(m)
