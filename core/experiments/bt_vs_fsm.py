@@ -225,12 +225,15 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
                  "both completed, the BT finished before its contact-state estimator (A.1 Alg. 1) ever reported "
                  "Aligned, so it never switched from Wiggle to Push and ran exactly as the FSM; the switch to Push "
                  "can only matter on the other samples.")
-    fd = s["failure_depth_mm"]["bt"]
-    if fd["n"]:
-        where = "inside the hole" if fd["min"] > 1.0 else "partly before entering the hole"
-        L.append(f"- Failures happen {where}: the failed BT trials stopped at {fd['min']:.1f} … {fd['max']:.1f} mm "
-                 f"depth (median {fd['median']:.1f} mm of 40 mm), by the 40 N force limit (wall forces on the "
-                 f"jammed peg) or the {t_max:g} s timeout (not yet 40 mm deep; the paper gives no timeout).")
+    fd, ff = s["failure_depth_mm"]["bt"], s["failure_depth_mm"]["fsm"]
+    if fd["n"] or ff["n"]:
+        lo = min(x["min"] for x in (fd, ff) if x["n"])
+        where = "inside the hole" if lo > 1.0 else "partly before entering the hole"
+        parts = [f"{m} {x['n']} trials at {x['min']:.1f} … {x['max']:.1f} mm (median {x['median']:.1f} mm)"
+                 for m, x in (("BT", fd), ("FSM", ff)) if x["n"]]
+        L.append(f"- Failures happen {where}: depth reached by the failed trials, of 40 mm: {'; '.join(parts)}. "
+                 f"They stop at the 40 N force limit (wall forces on the jammed peg) or at the {t_max:g} s timeout "
+                 "(not yet 40 mm deep; the paper gives no timeout, a longer one would turn some into successes).")
     L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
           "distribution (built from the real baseline's successes) is not published, ours is "
           f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "
