@@ -99,6 +99,7 @@ def test_cli_entry_runs_a_constrained_experiment(tmp_path):
         name, trials, workers, out_dir = "levering", 1, 2, str(tmp_path)
 
     assert main(Args()) == 0
+    assert "levering" in (tmp_path / "README.md").read_text()
     data = json.loads((tmp_path / "levering.json").read_text())
     assert len(data["trials"]) == 2 and data["trials"][0]["label"] == "nominal"
     assert data["trials"][0]["w_norm_max"] is not None

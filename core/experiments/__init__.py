@@ -53,5 +53,7 @@ def main(args) -> int:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
     out = Path(getattr(args, "out_dir", None) or REPORTS_DIR)
     run(trials=trials, workers=workers, out_dir=out)
+    from core.experiments.index import write_index
+    write_index(out)
     return 0
 

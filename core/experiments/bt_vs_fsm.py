@@ -233,7 +233,7 @@ def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], t
                  for m, x in (("BT", fd), ("FSM", ff)) if x["n"]]
         L.append(f"- Failures happen {where}: depth reached by the failed trials, of 40 mm: {'; '.join(parts)}. "
                  f"They stop at the 40 N force limit (wall forces on the jammed peg) or at the {t_max:g} s timeout "
-                 "(not yet 40 mm deep; the paper gives no timeout, a longer one would turn some into successes).")
+                 "(not yet 40 mm deep; the paper gives no timeout, a longer one might turn some of them into successes).")
     L += ["- The absolute success rates are **not** comparable with the paper's: its sampling "
           "distribution (built from the real baseline's successes) is not published, ours is "
           f"N(centre, σ²) with σ = {REL_SIGMA}·|v| (phases {PHASE_SIGMA} rad), chosen a priori, and the "

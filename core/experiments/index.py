@@ -1,0 +1,75 @@
+"""reports/README.md: the list of experiment reports with their headline figures next to the
+paper's, rebuilt from the reports' JSON after every experiment (so it never goes stale)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from core.experiments.report import fmt
+
+HEADER = """# Experiment reports
+
+Written by `reconcell experiment NAME [--trials N] [--workers W]` (code in core/experiments/,
+seeds fixed there: the same code gives the same report). Each `NAME.md` puts the simulation's
+figures next to the paper's, lists the simulation settings that matter (time step, solver,
+friction, contact parameters, clearances) and says where and why the simulation does not
+reproduce the paper; `NAME.json` holds the numbers per trial, the PNGs are the figures.
+This index is rebuilt from the JSON files after every experiment.
+
+Object C's clearance is simulated at 0.05 mm instead of the paper's 0.025 mm (×2,
+models/parts.py, models/CONTACT.md §4); none of these reports uses object C.
+"""
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.0f} %"
+
+
+def _bt(d: dict) -> tuple[str, str]:
+    s = d["summary"]
+    tc = s.get("time_change_completed")
+    return (f"success BT {_pct(s['bt']['success_rate'])} vs FSM {_pct(s['fsm']['success_rate'])} "
+            f"(McNemar p = {s['pairs']['mcnemar_p']:.2g}); time change on completed "
+            f"{'–' if tc is None else f'{100 * tc:+.1f} %'}",
+            "success 30 % vs 21 %; −8.9 % time")
+
+
+def _wiping(d: dict) -> tuple[str, str]:
+    n = d["trials"][0]
+    mae = n.get("motion_mae_mm") or []
+    return (f"{n['outcome']}; motion MAE {' / '.join(fmt(v, '.1f') for v in mae)} mm; force MAE "
+            f"{fmt(n.get('force_mae_shaped_filtered_N'))} N filtered ({fmt(n.get('force_mae_shaped_N'))} N raw); "
+            f"S_t,i {fmt((n.get('tank_imp_range') or [None, None])[0])} … {fmt((n.get('tank_imp_range') or [None, None])[1])} J, "
+            f"S_t,f {fmt((n.get('tank_frc_range') or [None, None])[0], '.2f')} … {fmt((n.get('tank_frc_range') or [None, None])[1], '.2f')} J",
+            "MAE 9 / 8 / 4 mm; force MAE ≈ 2 N, RMSE ≈ 3 N; S_t,i < 32 J, S_t,f at 2 J")
+
+
+def _constrained(d: dict) -> tuple[str, str]:
+    s = d["summary"]
+    n = d["trials"][0]
+    return (f"nominal {n['outcome']}, max ‖ω‖ {fmt(n.get('w_norm_max'), '.3f')} rad/s; randomised "
+            f"{s['succeeded']}/{s['trials']} (pushed {s['pushed_succeeded']}/{s['pushed_trials']})",
+            "one run, succeeded; ‖ω‖ ≈ 0 rad/s; continuous phase plot")
+
+
+ROWS = [("bt-vs-fsm", "A.1 §III-A", "BT vs FSM, object A, 100 samples around Table I with a_rz = 0.5 N·m", _bt),
+        ("bt-vs-fsm-table1", "A.1 §III-A", "the same, around Table I exactly", _bt),
+        ("wiping", "A.2 §V", "20 s wiping over the curved surface", _wiping),
+        ("levering", "A.3 §IV", "nominal + 20 randomised trials (offsets, parameters, pushes)", _constrained),
+        ("unscrewing", "A.3 §IV", "nominal + 20 randomised trials (offsets, parameters, pushes)", _constrained)]
+
+
+def write_index(out_dir: Path) -> None:
+    lines = [HEADER, "| report | paper | what | simulation | paper reports |", "|---|---|---|---|---|"]
+    for name, src, what, head in ROWS:
+        f = out_dir / f"{name}.json"
+        if not f.exists():
+            lines.append(f"| {name} | {src} | {what} | not run yet | |")
+            continue
+        try:
+            sim, paper = head(json.loads(f.read_text()))
+        except (KeyError, ValueError, TypeError, IndexError) as e:
+            sim, paper = f"(unreadable: {e!r})", ""
+        lines.append(f"| [{name}]({name}.md) | {src} | {what} | {sim} | {paper} |")
+    (out_dir / "README.md").write_text("\n".join(lines) + "\n")
