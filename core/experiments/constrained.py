@@ -99,7 +99,7 @@ def trial_metrics(r: dict) -> dict:
     forces and velocities along the tool axis."""
     out = {k: r.get(k) for k in ("index", "label", "outcome", "failure_reason", "t_exe", "t_contact",
                                  "max_force", "max_force_filtered", "energy", "progress", "offsets",
-                                 "push", "t_push", "real_time_factor", "lid_angle", "screw_rise")
+                                 "push", "t_push", "real_time_factor", "lid_angle", "screw_rise", "f_jump_max", "f_jumps_over_20N")
            if k in r}
     out["fixture_state_end"] = r.get("fixture_state")
     out["params"] = {k: r["params"][k] for k in ("f_d", "B", "omega", "S_t", "delta_c") if k in r["params"]}
@@ -326,6 +326,14 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
                    + (f"; ‖ω‖ exceeded 0.05 rad/s for {min(dur):.0f} … {max(dur):.0f} ms of a trial's task phase "
                       f"(median {float(np.median(dur)):.0f} ms), i.e. the peaks are brief" if dur else "")
                    + " (when: see the velocity figure).")
+        jumpy = [m for m in rows if (m.get("f_jumps_over_20N") or 0) > 0]
+        if jumpy:
+            out.append(f"- {len(jumpy)}/{len(rows)} runs show one-tick jumps of the measured force along z by more than 20 N "
+                       f"(largest {max(m['f_jump_max'] for m in jumpy):.0f} N in 1 ms): contact impulses; an inspected ‖ω‖ peak of an "
+                       "unpushed trial came from one."
+                       + (" One inspected case (trial 5, seed 20240602, 1.36 s after contact) was MuJoCo's collider "
+                          "reporting a 5.8 mm bit–head penetration for a single step at a light face-to-face touch of "
+                          "the two cylinders (driver_bit, screw_head)." if task.name == "unscrewing" else ""))
     out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
                + (f"; failures: {s['failure_reasons']}." if s['failure_reasons'] else "."))
     pushed = [m for m in rows if m.get("push")]

@@ -119,6 +119,10 @@ def run_trial(spec: TrialSpec) -> dict:
         if len(sp) == len(a):
             a = np.hstack((a, sp))
             cols += ["v_lin_norm", "w_norm_tcp"]
+        if "f_meas" in cols:  # one-tick force jumps, before any smoothing (contact impulses)
+            jump = np.abs(np.diff(a[:, cols.index("f_meas")]))
+            r["f_jump_max"] = float(jump.max()) if len(jump) else 0.0
+            r["f_jumps_over_20N"] = int((jump > 20.0).sum())
         for c in spec.smooth:
             if c in cols:
                 a[:, cols.index(c)] = smooth(a[:, cols.index(c)])
