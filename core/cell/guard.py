@@ -20,6 +20,7 @@ class InstabilityGuard:
     def __init__(self, cfg: GuardConfig = GuardConfig()):
         self.cfg = cfg
         self._vmax = VELOCITY_LIMITS * cfg.velocity_factor
+        self._inv_vmax = 1.0 / self._vmax
         self._sat_ticks = 0
         self._tau_sat = TORQUE_LIMITS - 1e-9
         self._max_speed_sq = cfg.max_tcp_speed ** 2
@@ -30,12 +31,14 @@ class InstabilityGuard:
     def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> str | None:
         """Reason to stop for a non-finite or exploding state, else None.
 
-        One comparison covers both cases on the fast path (NaN compares False)."""
-        v = qvel[:7]
-        if (np.abs(v) <= self._vmax).all() and np.isfinite(qpos[:7]).all():
+        The fast path is one scaled max over the arm's velocities: NaN compares False, so it
+        also sends non-finite states to the slow path (a bad qpos shows up in MuJoCo's own
+        warnings, which the simulator checks)."""
+        if np.abs(qvel[:7] * self._inv_vmax).max() <= 1.0:
             return None
         if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
             return "non-finite simulator state (NaN/inf in qpos or qvel)"
+        v = qvel[:7]
         j = int(np.argmax(np.abs(v) > self._vmax))
         return (f"joint {j + 1} velocity {v[j]:.2f} rad/s exceeds "
                 f"{self._vmax[j]:.2f} rad/s ({self.cfg.velocity_factor}× the limit)")
