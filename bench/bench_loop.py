@@ -25,18 +25,13 @@ from models.workcell import SceneConfig
 
 
 def _press_scene() -> tuple[SceneConfig, np.ndarray, np.ndarray]:
-    """Peg A pressed 3 mm into the plate by a stiff joint hold (the plate stands in for the hole's
-    bottom when the peg board is absent)."""
-    try:
-        from models.fixtures import hole_pose
+    """Peg A 40 mm down its hole (45 mm deep), pressed onto the hole's floor by a stiff joint
+    hold whose target lies 3 mm below it: the contact-rich case of the benchmark."""
+    from models.fixtures import HOLE_DEPTH, hole_pose
 
-        pos, _ = hole_pose("A")
-        scene = SceneConfig.for_task("insertion_A")
-        above, below = pos + [0, 0, 0.002], pos + [0, 0, -0.003]
-    except ImportError:
-        scene = SceneConfig(tool="peg_A", fixtures=("plate",))
-        above, below = np.array([0.5, 0, 0.101]), np.array([0.5, 0, 0.097])
-    return scene, above, below
+    pos, _ = hole_pose("A")
+    return (SceneConfig.for_task("insertion_A"), pos - [0, 0, HOLE_DEPTH - 0.005],
+            pos - [0, 0, HOLE_DEPTH + 0.003])
 
 
 def _measure(sim: Simulator, n: int) -> dict:
