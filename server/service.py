@@ -142,8 +142,7 @@ class CellService:
 
     @property
     def cell_alive(self) -> bool:
-        thread = getattr(self.cell, "_thread", None)
-        return getattr(self.cell, "error", None) is None and (thread is None or thread.is_alive())
+        return self.cell.alive
 
     @property
     def active_run(self) -> int | None:

@@ -89,12 +89,26 @@ def test_sigterm_stops_cleanly_and_closes_the_run(tmp_path):
     d.close()
 
 
-def test_a_crashing_program_fails_its_run_and_health_says_so(tmp_path):
+def test_a_crashing_program_fails_its_run_and_the_loop_survives(tmp_path):
     register_test_skills()
     with LiveServer(Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp_path / 'crash.db'}")) as srv, \
             srv.client() as c:
         run = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.1, "outcome": "raise"}}).json()
         done = _wait(c, run["id"])
         assert done["status"] == "failed" and "crashed" in done["reason"] and "asked to raise" in done["reason"]
-        h = c.get("/api/health").json()
-        assert h["status"] == "degraded" and not h["cell_running"]
+        resp = c.get("/api/health")  # the bug was the program's: the 1 kHz loop goes on
+        assert resp.status_code == 200
+        h = resp.json()
+        assert h["status"] == "ok" and h["cell_running"]
+        again = c.post("/api/skills/test_hold/runs", json={"params": {"duration": 0.1}}).json()
+        assert _wait(c, again["id"])["status"] == "succeeded"
+
+
+def test_health_answers_503_when_the_loop_is_not_running(tmp_path):
+    with LiveServer(Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp_path / 'h.db'}")) as srv, \
+            srv.client() as c:
+        assert c.get("/api/health").status_code == 200
+        srv.service.cell.stop()  # the loop thread ends, as if it had died
+        resp = c.get("/api/health")
+        assert resp.status_code == 503
+        assert resp.json()["status"] == "degraded" and not resp.json()["cell_running"]

@@ -228,3 +228,30 @@ def test_nonfinite_state_is_caught_even_though_mujoco_resets_it():
     sim.run(10)
     assert sim.t == pytest.approx(t + 0.01)  # time goes on (the loop keeps its pace) ...
     assert np.array_equal(sim.data.qpos, q)  # ... the state does not
+
+
+def test_a_crashing_program_fails_its_run_and_the_loop_goes_on(cell):
+    class Crashing:
+        name = "crashing"
+
+        def start(self, obs): pass
+        def tick(self, obs):
+            if obs.t > 0.02:
+                raise RuntimeError("bug in a skill")
+            return obs.dyn.g
+        def status(self): return "running"
+        def info(self): return {}
+        def result(self): return {}
+        def on_input(self, payload): pass
+
+    cell.submit(C.StartProgram(Crashing(), run_id="r-crash"))
+    snap = cell.step(60)
+    events = cell.poll_events()
+    assert [e["run_id"] for e in events] == ["r-crash"]
+    assert events[0]["status"] == "failed"
+    assert "bug in a skill" in events[0]["result"]["failure_reason"]
+    assert snap.program["name"] == "hold" and snap.fault is None
+    assert cell.error is None
+    t = snap.t
+    assert cell.step(10).t == pytest.approx(t + 0.01)  # the loop still runs
+    assert np.abs(cell.snapshot().dq).max() < 0.05  # and the robot holds

@@ -96,6 +96,11 @@ class Cell:
             self._thread = None
 
     @property
+    def alive(self) -> bool:
+        """True while the loop thread runs (started, not stopped, not crashed)."""
+        return self._thread is not None and self._thread.is_alive() and self.error is None
+
+    @property
     def mode(self) -> Mode:
         return self._mode
 
@@ -201,17 +206,21 @@ class Cell:
         sim = self._sim
         sim.tick()
         self._ticks += 1
-        if self._run_id is not None or getattr(sim.program, "name", "") != "hold":
+        if sim.crash is not None:
+            reason, sim.crash = sim.crash, None
+            self._finish("failed", {"outcome": "failed", "failure_reason": reason}, hold=False)
+        elif self._run_id is not None or getattr(sim.program, "name", "") != "hold":
             status = sim.program.status()
             if status != "running":
                 self._finish(status, sim.program.result())
         self._publish()
 
-    def _finish(self, status: str, result: dict) -> None:
+    def _finish(self, status: str, result: dict, hold: bool = True) -> None:
         self._events.append({"run_id": self._run_id, "status": status, "result": result,
                              "t": self._sim.t, "program": getattr(self._sim.program, "name", "?")})
         self._run_id = None
-        self._sim.hold()
+        if hold:
+            self._sim.hold()
 
     def _drain(self) -> None:
         q = self._queue

@@ -115,6 +115,8 @@ class Simulator:
         mujoco.mj_resetDataKeyframe(m, self.data, m.key("home").id)
         mujoco.mj_forward(m, self.data)
         self.fault: Fault | None = None
+        #: why the last program crashed (an exception in start/tick/info); the Cell fails its run
+        self.crash: str | None = None
         self.program: Program = JointHold()
         self._started = False
         self.tau_cmd = self.robot.compute(self.data.qpos[:7].copy(), self.data.qvel[:7].copy()).g.copy()
@@ -221,11 +223,12 @@ class Simulator:
             return self.last_obs
         obs = self.observe()
         t1 = _PERF()
-        if not self._started:
-            self.program.start(obs)
-            self._started = True
         try:
+            if not self._started:
+                self._started = True
+                self.program.start(obs)
             tau = apply_limits(np.asarray(self.program.tick(obs), dtype=float), self.tau_cmd, self.dt)
+            info = self.program.info()
         except NonFiniteCommand as e:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
             self.program.start(obs)
@@ -235,8 +238,17 @@ class Simulator:
             except NonFiniteCommand:  # even holding is impossible: the state itself is broken
                 self.stop("non-finite simulator state (the hold command is not finite)", frozen=True)
                 return obs
+            info = {}
+        except Exception as e:  # a buggy program fails its run; the loop and the robot go on
+            name = getattr(self.program, "name", type(self.program).__name__)
+            log.exception("program %s crashed", name)
+            self.crash = f"program {name} crashed: {type(e).__name__}: {e}"
+            self.hold()
+            self._started = True
+            self.program.start(obs)
+            tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
+            info = {}
         self.tau_cmd = tau
-        info = self.program.info()
         t2 = _PERF()
         self._ctrl7[:] = tau
         if self._pushes:

@@ -13,11 +13,14 @@ router = APIRouter(prefix="/api", tags=["cell"])
 # loop without the hop to a worker thread that sync endpoints take
 
 
-@router.get("/health", response_model=HealthOut)
-async def health(svc: CellService = Depends(service)):
+@router.get("/health", response_model=HealthOut,
+            responses={503: {"model": HealthOut, "description": "the 1 kHz loop is not running"}})
+async def health(response: Response, svc: CellService = Depends(service)):
     snap = svc.snapshot()
     alive = svc.cell_alive
     viewer = svc.viewer_port
+    if not alive:  # monitors and load balancers read the status code, not the body
+        response.status_code = 503
     return HealthOut(status="ok" if alive else "degraded", cell_running=alive,
                      mode=str(snap.get("mode", getattr(svc.cell, "mode", "?"))), t=float(snap.get("t", 0.0)),
                      auth_required=svc.settings.auth_required, viewer_port=viewer, active_run=svc.active_run)
