@@ -11,7 +11,7 @@ import pytest
 from core.control.constrained_ufic import ConstrainedUFIC, ConstrainedUFICParams, selection_matrices
 from core.control.impedance import CartesianImpedance, CartesianImpedanceParams
 from core.control.pose import CartesianTarget
-from core.control.task_space import NullSpaceParams
+from core.control.task_space import NullSpaceParams, TaskSpace
 from core.control.ufic import UFIC, UFICParams
 from test_control_support import PLATE_CENTRE, make_sim, place_tcp
 
@@ -70,6 +70,23 @@ def test_impedance_matches_eq2(contact_states):
         Lam = np.linalg.inv(d.J_tcp @ np.linalg.solve(d.M, d.J_tcp.T))
         ref = d.J_tcp.T @ (ff + K @ e + D @ e_dot + Lam @ acc) + d.nle  # A.1 eq. 2
         np.testing.assert_allclose(tau, ref, atol=1e-9)
+        np.testing.assert_allclose(ctl.wrench, ff + K @ e + D @ e_dot, atol=1e-9)  # F_r: without Λ ẍ_d
+        # the same law without a target object, F_ff given in EE axes (A.1 eq. 3's frame)
+        tau2 = ctl.torque(o, tgt.p, tgt.R, tw, wrench_ff_ee=R6.T @ ff, accel=acc)
+        np.testing.assert_allclose(tau2, ref, atol=1e-9)
+
+
+def test_null_space_projectors(contact_states):
+    """dynamic: no task acceleration from τ_null (J M⁻¹ N = 0); static: no task force at rest
+    ((J Jᵀ)⁻¹ J N = 0, i.e. J N = 0)."""
+    states, _ = contact_states
+    for o in states:
+        d = o.dyn
+        for projector in ("dynamic", "static"):
+            ts = TaskSpace(1, projector)
+            ts.tick(d)
+            lhs = d.J_tcp @ np.linalg.solve(d.M, ts.N) if projector == "dynamic" else d.J_tcp @ ts.N
+            np.testing.assert_allclose(lhs, 0.0, atol=1e-9)
 
 
 def test_ufic_without_tanks_matches_eq7_13_31(contact_states):

@@ -40,8 +40,8 @@ from core.control.impedance import Vec6
 from core.control.limits import MAX_CONTACT_FORCE, check_finite
 from core.control.pose import CartesianTarget
 from core.control.shaping import ShapingIntegrator, rho_c_a3
-from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, base_to_ee, damping_from_ratio,
-                                     ee_errors, ee_to_base)
+from core.control.task_space import (NullSpaceParams, TaskSpaceLaw, base_to_ee, damping_from_ratio, ee_errors,
+                                     ee_to_base)
 from core.observation import Observation
 
 
@@ -89,7 +89,7 @@ class ConstrainedUFICParams:
         checks.in_range("refresh_ticks", self.refresh_ticks, 1, 1000, "ticks")
 
 
-class ConstrainedUFIC:
+class ConstrainedUFIC(TaskSpaceLaw):
     """A.3 controller. ``compute(obs, target) -> τ`` (7,), Nm, gravity included. ``target.f_d`` is
     the EE-frame wrench on the environment; only its component d is used (N, or Nm for d ≥ 4)."""
 
@@ -106,21 +106,17 @@ class ConstrainedUFIC:
         self._K6l = self._K6.tolist()
         self._zeta6 = np.array(p.damping_ratio, dtype=float)
         self.D6 = [0.0] * 6
-        self.ts = TaskSpace(p.refresh_ticks)
-        self.null = NullSpace(p.null_space)
+        super().__init__(p.refresh_ticks, p.null_space)
         self.rho_imp = ShapingIntegrator(p.rho_imp_0, p.rho_min)
         self._J_con_prev: np.ndarray | None = None
         self._t_prev: float | None = None
-        self._started = False
         self._model_args = None
         self._i = dict(rho_imp=self.rho_imp.rho, rho_c=1.0, rho_frc=self.rho_imp.rho, lambda_c=0.0,
                        lambda_total=0.0, lambda_model=0.0, f_frc=0.0, f_d=0.0, beta=1.0)
 
     def start(self, obs: Observation) -> None:
-        self.ts.reset()
-        self.null.start(obs.q)
+        super().start(obs)
         self._J_con_prev = None
-        self._started = True
 
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
         if not self._started:
@@ -147,9 +143,7 @@ class ConstrainedUFIC:
         f6 = [-(rho_imp * k * x + dd * v) for k, dd, x, v in zip(self._K6l, self.D6, xt, xdt)]
         if p.damping_constrained > 0.0:
             f6[d] = -p.damping_constrained * xdt[d]
-        tau_rest = np.array(ee_to_base(Rl, f6)).dot(J)  # τ_imp
-        if self.null.active:
-            tau_rest = tau_rest + self.null.torque(ts, obs.q, obs.dq)
+        tau_rest = self.with_null_space(np.array(ee_to_base(Rl, f6)).dot(J), obs)  # τ_imp + τ_null
 
         # model-based contact force, eq. 20–21 (robot-on-environment sign, see module doc)
         Minv_Jc = ts.Minv.dot(J_con)  # M⁻¹ J_conᵀ (M⁻¹ of the last refresh)

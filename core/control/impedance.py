@@ -6,6 +6,14 @@ K, D diagonal in the EE (tool) frame. The Cartesian Coriolis term C ẋ_d of eq.
 the joint-space Coriolis vector c = nle − g, which equals Jᵀ C ẋ while the robot tracks
 (ẋ ≈ ẋ_d) and needs no Cartesian Coriolis matrix — the usual Franka implementation. D is
 designed per axis from a damping ratio and the operational-space inertia Λ.
+
+A stiffness isotropic per block (one value for x, y, z and one for the rotations, as every skill
+uses) is the same in EE and base axes; only the damping's Λ_ii then depends on the frame.
+
+Two entry points, one law: ``compute(obs, target)`` for a :class:`CartesianTarget` (the
+``CartesianController`` protocol) and ``torque(obs, p_d, R_d, ...)`` for skills that move the
+reference every tick and would otherwise build a target object per millisecond. ``torque`` also
+takes F_ff in EE axes (A.1 eq. 3's wiggle is defined there), added before the one rotation to base.
 """
 
 from __future__ import annotations
@@ -17,8 +25,7 @@ import numpy as np
 from core.control import checks
 from core.control.limits import check_finite
 from core.control.pose import CartesianTarget
-from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio, ee_errors,
-                                     ee_to_base)
+from core.control.task_space import NullSpaceParams, TaskSpaceLaw, damping_from_ratio, ee_errors, ee_to_base
 from core.observation import Observation
 
 Vec6 = tuple[float, float, float, float, float, float]
@@ -48,63 +55,76 @@ def validate_stiffness(name: str, k) -> None:
     checks.each_in_range(f"{name} (rotational)", k[3:], 3, 0.0, 500.0, "Nm/rad")
 
 
-class CartesianImpedance:
-    """A.1 eq. 2. ``compute(obs, target) -> τ`` (7,), Nm, gravity included."""
+class CartesianImpedance(TaskSpaceLaw):
+    """A.1 eq. 2. ``compute(obs, target) -> τ`` (7,), Nm, gravity included.
+
+    ``wrench`` (6,) [N; Nm], base axes: the Cartesian wrench F_ff + K e + D ė commanded on the
+    last tick (without Λ ẍ_d, which accelerates the robot's own inertia) — the robot's force on
+    the environment in A.1 eq. 8 (F_r)."""
 
     name = "cartesian_impedance"
 
     def __init__(self, params: CartesianImpedanceParams | None = None):
         self.p = params or CartesianImpedanceParams()
-        self.ts = TaskSpace(self.p.refresh_ticks)
-        self.null = NullSpace(self.p.null_space)
+        super().__init__(self.p.refresh_ticks, self.p.null_space)
         self.K = np.array(self.p.stiffness, dtype=float)
         self._zeta = np.array(self.p.damping_ratio, dtype=float)
         self.D = np.zeros(6)
-        self._f_ee = [0.0] * 6
-        self._xt = [0.0] * 6
+        self._K_given = self.p.stiffness
+        self._xt = self._xdt = [0.0] * 6
         self._KD = []
         self._accel_ff = self.p.inertia_feedforward
         self._coriolis = self.p.coriolis_compensation
-        self._started = False
+        self.wrench = np.zeros(6)
 
     def set_stiffness(self, stiffness) -> None:
-        """K(t) of eq. 2 (EE axes); damping follows the ratio."""
+        """K(t) of eq. 2 (EE axes); damping follows the ratio. Passing the object of the previous
+        call again is a no-op, so a skill may call this every tick (pass a new array to change K)."""
+        if stiffness is self._K_given:
+            return
         validate_stiffness("stiffness", stiffness)
+        self._K_given = stiffness
         self.K = np.array(stiffness, dtype=float)
+        self._update_damping()
+
+    def _update_damping(self) -> None:
         self.D = damping_from_ratio(self.K, self._zeta, self.ts.lam_ee_diag)
         self._KD = list(zip(self.K.tolist(), self.D.tolist()))
 
-    def start(self, obs: Observation) -> None:
-        self.ts.reset()
-        self.null.start(obs.q)
-        self._started = True
-
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
+        return self.torque(obs, target.p, target.R, target.twist, wrench_ff=target.wrench_ff, accel=target.accel)
+
+    def torque(self, obs: Observation, p_d: np.ndarray, R_d: np.ndarray, twist: np.ndarray | None = None, *,
+               wrench_ff_ee: np.ndarray | None = None, wrench_ff: np.ndarray | None = None,
+               accel: np.ndarray | None = None) -> np.ndarray:
+        """Eq. 2 for x_d = (``p_d`` m, ``R_d``), ẋ_d = ``twist``, ẍ_d = ``accel`` (base axes, None =
+        0); F_ff = ``wrench_ff_ee`` (EE axes) + ``wrench_ff`` (base axes), [N; Nm]."""
         if not self._started:
             self.start(obs)
         dyn, ts = obs.dyn, self.ts
         if ts.tick(dyn):
-            self.D = damping_from_ratio(self.K, self._zeta, ts.lam_ee_diag)
-            self._KD = list(zip(self.K.tolist(), self.D.tolist()))
-        xt, xdt, Rl = ee_errors(dyn, target.p, target.R, target.twist)
-        self._xt = xt
-        f_ee = [k * x + d * v for (k, d), x, v in zip(self._KD, xt, xdt)]  # −(K e + D ė), e = −x̃ (eq. 2)
-        self._f_ee = f_ee
-        f = np.array(ee_to_base(Rl, f_ee))  # base axes
-        # F_ff and Λ ẍ_d: base-axes wrenches (eq. 2)
-        if target.wrench_ff is not None:
-            f = f - target.wrench_ff
-        if target.accel is not None and self._accel_ff:
-            f = f - ts.Lam.dot(target.accel)
-        # τ = Jᵀ [F_ff + K e + D ė + Λ ẍ_d] + c (as c(q, q̇) for C ẋ_d) + g
-        tau = (dyn.nle if self._coriolis else dyn.g) - f.dot(dyn.J_tcp)
-        if self.null.active:
-            tau = tau + self.null.torque(ts, obs.q, obs.dq)
-        return check_finite(tau, self.name)
+            self._update_damping()
+        xt, xdt, Rl = ee_errors(dyn, p_d, R_d, twist)  # x̃ = x − x_d = −e, EE axes (lists)
+        self._xt, self._xdt = xt, xdt
+        # F_ff + K e + D ė per EE axis (e = −x̃)
+        if wrench_ff_ee is None:
+            F_ee = [-(k * x + d * v) for (k, d), x, v in zip(self._KD, xt, xdt)]
+        else:
+            F_ee = [f - k * x - d * v for (k, d), x, v, f in zip(self._KD, xt, xdt, wrench_ff_ee.tolist())]
+        F = np.array(ee_to_base(Rl, F_ee))  # base axes
+        if wrench_ff is not None:
+            F = F + wrench_ff
+        self.wrench = F
+        if accel is not None and self._accel_ff:
+            F = F + ts.Lam.dot(accel)  # Λ ẍ_d, base axes
+        # τ = Jᵀ [F_ff + K e + D ė + Λ ẍ_d] + c (as c(q, q̇) for C ẋ_d) + g + τ_null
+        tau = F.dot(dyn.J_tcp) + (dyn.nle if self._coriolis else dyn.g)
+        return check_finite(self.with_null_space(tau, obs), self.name)
 
     def info(self) -> dict[str, float]:
-        ts = self.ts
-        xt, f = self._xt, self._f_ee
+        xt = self._xt
+        f = [k * x + d * v for (k, d), x, v in zip(self._KD, xt, self._xdt)]  # K x̃ + D ẋ̃ (no F_ff)
         return {"e_pos": (xt[0] ** 2 + xt[1] ** 2 + xt[2] ** 2) ** 0.5,
                 "e_rot": (xt[3] ** 2 + xt[4] ** 2 + xt[5] ** 2) ** 0.5,
-                "f_imp": (f[0] ** 2 + f[1] ** 2 + f[2] ** 2) ** 0.5, "k_trans": float(self.K[:3].mean())}
+                "f_imp": (f[0] ** 2 + f[1] ** 2 + f[2] ** 2) ** 0.5 if f else 0.0,
+                "k_trans": float(self.K[:3].mean())}

@@ -18,11 +18,13 @@ tick) instead of costing two 7×7 inversions each millisecond.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 
 from core.control import checks
+from core.observation import Observation
 from core.robot_model import Dynamics
 
 _I7 = np.eye(7)
@@ -32,17 +34,26 @@ _log3 = pin.log3
 @dataclass(frozen=True)
 class NullSpaceParams:
     """Posture spring in the null space: τ_null = N (K_n (q_n − q) − D_n q̇). Nm/rad, Nms/rad.
-    ``q_posture`` None: the configuration at start. Stiffness 0 and damping 0 turn it off."""
+    ``q_posture`` None: the configuration at start. Stiffness 0 and damping 0 turn it off.
+
+    ``projector``: "dynamic", N = I − Jᵀ Λ J M⁻¹ (dynamically consistent: τ_null causes no task
+    acceleration, but at rest it leaves the task force −(J Jᵀ)⁻¹ J N τ_null, i.e. a pose error
+    of that over K, growing as the posture drifts from q_n), or "static", N = I − Jᵀ (J Jᵀ)⁻¹ J
+    (no task force at rest: for positioning to a tenth of a millimetre, e.g. a peg over a
+    0.1 mm-clearance hole)."""
 
     stiffness: float = 10.0
     damping: float = 2.0
     q_posture: tuple[float, ...] | None = None
+    projector: Literal["dynamic", "static"] = "dynamic"
 
     def __post_init__(self):
         checks.in_range("null_space.stiffness", self.stiffness, 0.0, 500.0, "Nm/rad")
         checks.in_range("null_space.damping", self.damping, 0.0, 100.0, "Nms/rad")
         if self.q_posture is not None:
             checks.each_in_range("null_space.q_posture", self.q_posture, 7, -3.0, 3.0, "rad")
+        if self.projector not in ("dynamic", "static"):
+            raise ValueError(f"null_space.projector must be 'dynamic' or 'static', got {self.projector!r}")
 
     @property
     def active(self) -> bool:
@@ -90,10 +101,12 @@ def base_to_ee(Rl: list, w: list) -> list:
 class TaskSpace:
     """Refresh schedule of the model-based quantities: call :meth:`tick` once per control tick; it
     returns True on the ticks that refreshed ``lam_ee_diag`` (diag of Λ in EE axes), ``Lam``
-    (Λ, base axes), ``Minv`` and ``N`` (the dynamically consistent null-space projector)."""
+    (Λ, base axes), ``Minv`` and ``N`` (the null-space projector, ``projector`` as in
+    :class:`NullSpaceParams`)."""
 
-    def __init__(self, refresh_ticks: int = 10):
+    def __init__(self, refresh_ticks: int = 10, projector: str = "dynamic"):
         self.refresh_ticks = refresh_ticks
+        self._static = projector == "static"
         self.R6 = np.zeros((6, 6))
         self.lam_ee_diag = np.ones(6)  # kg / kg m²
         self.N = _I7.copy()
@@ -112,9 +125,13 @@ class TaskSpace:
         J, R6 = dyn.J_tcp, self.R6
         R6[:3, :3] = R6[3:, 3:] = dyn.R_tcp
         Minv = self.Minv = np.linalg.inv(dyn.M)
-        Lam = self.Lam = np.linalg.inv(J @ Minv @ J.T)
+        JMinv = J @ Minv  # used twice
+        Lam = self.Lam = np.linalg.inv(JMinv @ J.T)
         self.lam_ee_diag = (R6 * (Lam @ R6)).sum(axis=0)  # diag(R6ᵀ Λ R6)
-        self.N = _I7 - J.T @ (Lam @ (J @ Minv))  # N = I − Jᵀ Λ J M⁻¹
+        if self._static:
+            self.N = _I7 - J.T @ np.linalg.solve(J @ J.T, J)  # N = I − Jᵀ (J Jᵀ)⁻¹ J
+        else:
+            self.N = _I7 - J.T @ (Lam @ JMinv)  # N = I − Jᵀ Λ J M⁻¹
 
     def reset(self) -> None:
         self._count = 0
@@ -145,3 +162,23 @@ class NullSpace:
             self._c0 = ts.N.dot(self._k * self.q_n)
             self._A = np.hstack((self._k * ts.N, self._d * ts.N))
         return self._c0 - self._A.dot(np.concatenate((q, dq)))
+
+
+class TaskSpaceLaw:
+    """What the Cartesian laws (impedance, UFIC, constrained UFIC) share: the refresh schedule
+    ``ts``, the null-space posture term ``null``, and starting both on the first tick (a law may
+    be handed over to mid-run, so "first tick" is its own, not the program's)."""
+
+    def __init__(self, refresh_ticks: int, null_space: NullSpaceParams):
+        self.ts = TaskSpace(refresh_ticks, null_space.projector)
+        self.null = NullSpace(null_space)
+        self._started = False
+
+    def start(self, obs: Observation) -> None:
+        self.ts.reset()
+        self.null.start(obs.q)
+        self._started = True
+
+    def with_null_space(self, tau: np.ndarray, obs: Observation) -> np.ndarray:
+        """τ + τ_null, or τ when the posture term is off."""
+        return tau + self.null.torque(self.ts, obs.q, obs.dq) if self.null.active else tau

@@ -38,8 +38,8 @@ from core.control.impedance import Vec6, validate_stiffness
 from core.control.limits import MAX_CONTACT_FORCE, check_finite
 from core.control.pose import CartesianTarget, Reorientation, align_to_normal
 from core.control.shaping import ShapingIntegrator, alignment_h, rho_frc_a2
-from core.control.task_space import (NullSpace, NullSpaceParams, TaskSpace, base_to_ee, damping_from_ratio,
-                                     ee_errors, ee_to_base)
+from core.control.task_space import (NullSpaceParams, TaskSpaceLaw, base_to_ee, damping_from_ratio, ee_errors,
+                                     ee_to_base)
 from core.observation import Observation
 
 
@@ -89,7 +89,7 @@ class UFICParams:
         checks.in_range("refresh_ticks", self.refresh_ticks, 1, 1000, "ticks")
 
 
-class UFIC:
+class UFIC(TaskSpaceLaw):
     """A.2 UFIC with tanks. ``compute(obs, target) -> τ`` (7,), Nm, gravity included; ``target.f_d``
     (EE frame, N/Nm, robot on environment) is the desired force, None = 0.
 
@@ -101,8 +101,7 @@ class UFIC:
 
     def __init__(self, params: UFICParams | None = None):
         p = self.p = params or UFICParams()
-        self.ts = TaskSpace(p.refresh_ticks)
-        self.null = NullSpace(p.null_space)
+        super().__init__(p.refresh_ticks, p.null_space)
         self._K_max = np.array(p.K_max, dtype=float)
         self._K_const = np.concatenate((p.K_const_trans, self._K_max[3:]))
         self._zeta = np.array(p.damping_ratio, dtype=float)
@@ -121,7 +120,6 @@ class UFIC:
         self._rho_pinned = False
         self._t_last = -1.0
         self.reset_state()
-        self._started = False
 
     def reset_state(self) -> None:
         self.integral = [0.0] * 6  # ∫ f̃ dt, N s (force axes)
@@ -148,11 +146,6 @@ class UFIC:
             checks.in_range("rho_align", value, 0.0, 1.0)
             self.rho_align.rho = float(value)
         self._rho_pinned = value is not None
-
-    def start(self, obs: Observation) -> None:
-        self.ts.reset()
-        self.null.start(obs.q)
-        self._started = True
 
     # ---- the law ------------------------------------------------------------------------------
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
@@ -245,9 +238,8 @@ class UFIC:
         # eq. 72–73: f = −K_const x̃ − D ẋ̃ − σ ρ_align K_max x̃ + ρ_frc (λ + σ(1 − λ)) f_f
         s = sig_i * rho_align
         f_ee = [gain_f * ff - kc * x - dx - s * k for ff, kc, x, dx, k in zip(f_f, self._K_const_l, xt, Dxdt, kx)]
-        tau = np.array(ee_to_base(Rl, f_ee)).dot(dyn.J_tcp) + dyn.g  # τ = Jᵀ R6 f_ee + g
-        if self.null.active:
-            tau = tau + self.null.torque(ts, obs.q, obs.dq)
+        tau = np.array(ee_to_base(Rl, f_ee)).dot(dyn.J_tcp) + dyn.g  # τ = Jᵀ R6 f_ee + g (+ τ_null)
+        tau = self.with_null_space(tau, obs)
         info["rho_align"] = rho_align
         info["rho_frc"] = rho_frc
         info["C_align"] = C
