@@ -18,8 +18,7 @@ import py_trees
 from core.control.constrained_ufic import ConstrainedUFIC, ConstrainedUFICParams
 from core.control.pose import CartesianTarget
 from core.observation import Observation
-from core.skills.impedance import CartesianCommand, ImpedanceController
-from core.skills.primitives import Approach, Contact
+from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 
 
@@ -43,8 +42,8 @@ class ConstrainedSkill(SkillProgram):
             p.v_approach, p.v_contact, p.f_contact, p.h_above
         self.eps_in = math.inf
         self.contact_max_depth = p.contact_max_depth
-        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=R0.copy(), K=self.K_approach)
-        self.imp = ImpedanceController()
+        self.impedance = skill_impedance(self.K_approach)  # Approach and Contact (A.1 eq. 2)
+        self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), R0.copy(), None  # its reference
         self.cufic = ConstrainedUFIC(ConstrainedUFICParams(
             constrained_axis=3, K_max_trans=p.K_max_trans, K_max_rot=p.K_max_rot, S_t=p.S_t,
             S_min=p.S_min, delta_c=p.delta_c))
@@ -87,7 +86,7 @@ class ConstrainedSkill(SkillProgram):
 
     def control(self, obs: Observation) -> np.ndarray:
         if not self._cufic_on:
-            return self.imp.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+            return self.impedance.torque(obs, self.p_d, self.R_d, self.twist_d)
         return self.cufic.compute(obs, self.target())
 
     def progress(self) -> float:

@@ -26,16 +26,11 @@ from py_trees.common import Status
 from core.estimation.contact_state import ContactState, ContactStateEstimator
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
-from core.skills.impedance import CartesianCommand, ImpedanceController
 from core.skills.insertion_params import DEPTH_GOAL, InsertionParams
-from core.skills.primitives import Approach, Contact
+from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from models.fixtures import hole_pose
 from models.parts import OBJECTS
-
-
-_ZERO6 = np.zeros(6)
-_ZERO6.flags.writeable = False  # shared: nobody may write into it
 
 
 def wiggle_wrench_ee(p: InsertionParams, t: float) -> np.ndarray:
@@ -118,12 +113,12 @@ class InsertionSkill(SkillProgram):
         self.h_above = p.h_above
         self.eps_in = 1e-3  # m past the entry that counts as contact already made
         self.contact_max_depth = 0.01  # m below the entry without any contact: the hole is not there
-        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=R_hole.copy(), K=self.K_approach)
-        self.ctrl = ImpedanceController()
+        self.impedance = skill_impedance(self.K_approach)  # A.1 eq. 2, core.control's law
+        self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), R_hole.copy(), None  # its reference
+        self.F_ff_ee: np.ndarray | None = None  # its feed-forward wrench, EE axes (the wiggle, eq. 3)
         self.estimator = ContactStateEstimator()
         self.t_contact: float | None = None
         self.depth_d = 0.0  # target depth while inserting, m
-        self.F_ff_ee = np.zeros(6)
         self.tree_failure: str | None = None
         self._f_axial = 0.0
         self._depth = self._speed = self._rel2 = 0.0
@@ -143,24 +138,23 @@ class InsertionSkill(SkillProgram):
         return self._depth >= self.depth_goal
 
     def on_contact(self) -> None:
+        self.impedance.set_stiffness(self.K_insert)  # K_xyz, K_r (Table I) from here on
         self.t_contact = self.t
         self.depth_d = self.depth()
         self.estimator = ContactStateEstimator()  # x_z0 recorded at the first update
 
     def insertion_command(self) -> None:
         """x_d on the hole axis; its depth descends at v_push (v_search while the peg still rests on
-        the board), at most e_push_max ahead of the TCP and never past the goal; stiffness K_xyz, K_r (Table I); F_ff = ctx.F_ff_ee rotated to base."""
-        p, c = self.params, self.cmd
+        the board), at most e_push_max ahead of the TCP and never past the goal; at rest. Stiffness
+        K_xyz, K_r (Table I, set in on_contact); F_ff = ``F_ff_ee`` (EE axes, the last wiggle)."""
+        p = self.params
         d = self.depth()
         searching = self.estimator.state == ContactState.SEARCHING and d < self.eps_in  # on the board
         rate = p.v_search if searching else p.v_push
         self.depth_d = min(self.depth_d + rate * 1e-3, d + p.e_push_max, self.depth_goal + 0.002)
-        c.p_d = self.p_hole + self.depth_d * self.axis_in
-        c.R_d = self.approach_pose[1]
-        c.K = self.K_insert
-        c.v_d = _ZERO6
-        # [R f; R m] in one product: R @ [f m] (3×2)
-        c.F_ff = (self.obs.dyn.R_tcp @ self.F_ff_ee.reshape(2, 3).T).T.ravel()
+        self.p_d = self.p_hole + self.depth_d * self.axis_in
+        self.R_d = self.approach_pose[1]
+        self.twist_d = None
 
     # ---- SkillProgram hooks -------------------------------------------------------------------
     def before_tree(self, obs: Observation) -> None:
@@ -169,7 +163,7 @@ class InsertionSkill(SkillProgram):
         self._rel2 = float(rel @ rel)
         self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
         self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
-        F_r = float(self.ctrl.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
+        F_r = float(self.impedance.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
         if self.estimator.state == ContactState.SEARCHING:  # only the search stop reads it
             self._push_f = self._push_filter.update(F_r)  # eq. 6
         if self.t_contact is not None:
@@ -188,11 +182,10 @@ class InsertionSkill(SkillProgram):
 
     def control(self, obs: Observation) -> np.ndarray:
         if self._status != "running":  # hold where it ended, no push
-            self.cmd.F_ff = np.zeros(6)
-            self.cmd.v_d = np.zeros(6)
+            self.F_ff_ee = self.twist_d = None
             if self.t_exe == self.t:
-                self.cmd.p_d, self.cmd.R_d = obs.dyn.p_tcp.copy(), obs.dyn.R_tcp.copy()
-        return self.ctrl.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+                self.p_d, self.R_d = obs.dyn.p_tcp.copy(), obs.dyn.R_tcp.copy()
+        return self.impedance.torque(obs, self.p_d, self.R_d, self.twist_d, wrench_ff_ee=self.F_ff_ee)
 
     def distance_to_goal(self, obs: Observation) -> float:
         # |p − p_goal|² with p_goal = p_hole + depth_goal·axis_in, from this tick's (p − p_hole)
@@ -206,10 +199,10 @@ class InsertionSkill(SkillProgram):
 
     def trace_row(self, obs: Observation) -> tuple[float, ...]:
         e = self.estimator
-        F_r = float(self.ctrl.wrench[:3] @ self.axis_in)
+        F_r = float(self.impedance.wrench[:3] @ self.axis_in)
         state = list(ContactState).index(e.state) if self.t_contact is not None else -1
         return (obs.t, self._depth, self._speed, F_r, self._f_axial,
-                F_r - self._f_axial, *e.filtered, state, *obs.wrench_ext, *self.ctrl.wrench[:3])
+                F_r - self._f_axial, *e.filtered, state, *obs.wrench_ext, *self.impedance.wrench[:3])
 
     def result(self) -> dict:
         r = super().result()

@@ -29,8 +29,7 @@ from core.control.ufic import UFIC, UFICParams
 from core.estimation.filters import BlackmanFilter
 from core.estimation.surface import estimate_surface
 from core.observation import Observation
-from core.skills.impedance import CartesianCommand, ImpedanceController
-from core.skills.primitives import Approach, Contact
+from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from core.skills.wiping_params import WipingParams
 from models.fixtures import surface_height, wipe_start_pose
@@ -108,8 +107,8 @@ class WipingSkill(SkillProgram):
         self.v_contact, self.f_contact, self.h_above = p.v_contact, p.f_contact, p.h_above
         self.eps_in = math.inf
         self.contact_max_depth = 0.02
-        self.cmd = CartesianCommand(p_d=self.approach_pose[0].copy(), R_d=self.R0.copy(), K=self.K_approach)
-        self.imp = ImpedanceController()
+        self.impedance = skill_impedance(self.K_approach)  # Approach and Contact (A.1 eq. 2)
+        self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), self.R0.copy(), None  # its reference
         self.ufic = UFIC(UFICParams(C_m=p.C_m, xi=p.xi, gamma=p.gamma, K_p=p.K_p, K_i=p.K_i))
         self._ufic_on = False
         self.f_d = np.array([0.0, 0.0, p.f_d, 0.0, 0.0, 0.0])
@@ -144,7 +143,7 @@ class WipingSkill(SkillProgram):
 
     def control(self, obs: Observation) -> np.ndarray:
         if not self._ufic_on:
-            return self.imp.torque(obs.q, obs.dq, obs.dyn, self.cmd)
+            return self.impedance.torque(obs, self.p_d, self.R_d, self.twist_d)
         if self._status != "running":
             self.x_d = obs.dyn.p_tcp.copy() if self.t_exe == self.t else self.x_d
             self.v_d = np.zeros(3)
