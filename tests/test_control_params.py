@@ -113,6 +113,10 @@ def test_shaping_integrator_eq20_bounds_and_rise_time():
     assert r.rho == pytest.approx(1e-6)  # eq. 20: at ρ = 0 only increases (by ρ_min)
     C, h = alignment_h(0.45, 0.0, 0.0, 1.0, 0.08, 10.0, 0.9)
     assert (C, h) == (pytest.approx(0.45), pytest.approx(0.5))
+    # eq. 17 with all three terms: 15 N × 10 mm, θ = 0.5 rad, l_s = 0.01 (A.2 Table I weights)
+    C, h = alignment_h(15.0 * 0.01, 0.5, 0.01, 1.0, 0.08, 10.0, 0.9)
+    assert (C, h) == (pytest.approx(0.15 + 0.04 + 0.1), pytest.approx(1 - 0.29 / 0.9))
+    assert alignment_h(0.0, 0.0, 0.0, 1.0, 0.08, 10.0, 0.9)[1] == 1.0
 
 
 # ---- re-orientation, A.2 eq. 22–29 ----------------------------------------------------------------
@@ -122,6 +126,10 @@ def test_align_to_normal_and_blend():
     Rd = align_to_normal(R, n)
     assert np.allclose(Rd[:, 2], n) and np.allclose(Rd.T @ Rd, np.eye(3)) and np.linalg.det(Rd) > 0
     assert np.allclose(Rd[:, 0], [1, 0, 0])  # x kept: already in the surface plane
+    n2 = np.array([np.sin(0.35), 0.0, -np.cos(0.35)])  # tilted about y: x must leave the plane
+    Rd2 = align_to_normal(R, n2)
+    assert np.allclose(Rd2[:, 2], n2) and np.allclose(Rd2.T @ Rd2, np.eye(3)) and np.linalg.det(Rd2) > 0
+    assert Rd2[:, 0] @ R[:, 0] > 0.9  # eq. 25: the heading is kept
     half = blend_rotation(R, Rd, 0.5)
     ang = math.acos(np.clip(half[:, 2] @ R[:, 2], -1, 1))
     assert ang == pytest.approx(0.15, abs=1e-9)

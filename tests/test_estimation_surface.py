@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from core.estimation.surface import AlignmentMonitor, desired_rotation, estimate_surface, pca_normal
+from core.estimation.surface import estimate_surface, pca_normal
 from core.observation import DepthFrame
 
 
@@ -67,22 +67,3 @@ def test_too_few_points_returns_none():
     with pytest.raises(ValueError):
         pca_normal(np.zeros((2, 3)), np.array([0, 0, 1.0]))
 
-
-def test_desired_rotation_is_proper_and_keeps_x_heading():
-    R_ee = np.diag([1.0, -1.0, -1.0])  # tool z down
-    a = np.radians(20)
-    n = np.array([np.sin(a), 0, -np.cos(a)])
-    Rd = desired_rotation(R_ee, n)
-    np.testing.assert_allclose(Rd.T @ Rd, np.eye(3), atol=1e-12)
-    assert np.linalg.det(Rd) == pytest.approx(1.0)
-    np.testing.assert_allclose(Rd[:, 2], n)
-    assert Rd[:, 0] @ R_ee[:, 0] > 0.9
-
-
-def test_alignment_monitor_eq17_18():
-    m = AlignmentMonitor()
-    f = np.array([0, 0, 15.0, 0, 0, 0])
-    x = np.array([0, 0, 0.01, 0, 0, 0])
-    assert m.c(f, x, 0.5, 0.01) == pytest.approx(0.15 + 0.04 + 0.1)
-    assert m.h(f, x, 0.5, 0.01) == pytest.approx(1 - 0.29 / 0.9)
-    assert m.h(np.zeros(6), np.zeros(6), 0.0, 0.0) == 1.0

@@ -1,5 +1,6 @@
-"""Surface normal and curvature from a depth point cloud (A.2 §III-B, eq. 14–16), and the
-contact alignment monitor (A.2 eq. 17–18).
+"""Surface normal and curvature from a depth point cloud (A.2 §III-B, eq. 14–16). What the UFIC
+makes of them — the contact alignment monitor (eq. 17–18) and the orientation aligned to the
+normal (eq. 23–27) — lives with the controller, in core.control.shaping and core.control.pose.
 
 The paper segments the cloud by region growing over point normals and runs PCA per segment;
 here the segment is the patch in front of the tool: the points within ``radius`` of the optical
@@ -65,33 +66,3 @@ def estimate_surface(frame: DepthFrame, radius: float = 0.03, min_points: int = 
                            curvature=l_s, centroid_base=frame.R_base @ c_cam + frame.pos_base,
                            n_points=int(near.sum()))
 
-
-def desired_rotation(R_ee: np.ndarray, normal_base: np.ndarray) -> np.ndarray:
-    """R_ee,d (A.2 eq. 23–27): z along the surface normal, x the current x projected onto the
-    plane orthogonal to it, y = z × x. ``normal_base`` points into the surface."""
-    rz = normal_base / np.linalg.norm(normal_base)  # eq. 24
-    rx = R_ee[:, 0] - (R_ee[:, 0] @ rz) * rz  # eq. 25
-    if np.linalg.norm(rx) < 1e-9:  # current x parallel to the normal: use current y
-        rx = R_ee[:, 1] - (R_ee[:, 1] @ rz) * rz
-    rx /= np.linalg.norm(rx)
-    ry = np.cross(rz, rx)  # eq. 26
-    return np.column_stack([rx, ry, rz])  # eq. 27
-
-
-@dataclass(frozen=True)
-class AlignmentMonitor:
-    """C = |α| f_extᵀ x̃ + ξθ + γ l_s (eq. 17), h = 1 − C/C_m (eq. 18). Defaults: A.2 Table I.
-
-    ``f_ext`` (6,) N/Nm and ``x_err`` (6,) m/rad are in the end-effector frame, x̃ = x − x_d.
-    """
-
-    alpha: float = 1.0
-    xi: float = 0.08
-    gamma: float = 10.0
-    c_m: float = 0.9
-
-    def c(self, f_ext: np.ndarray, x_err: np.ndarray, theta: float, l_s: float) -> float:
-        return abs(self.alpha) * float(np.asarray(f_ext) @ np.asarray(x_err)) + self.xi * theta + self.gamma * l_s
-
-    def h(self, f_ext: np.ndarray, x_err: np.ndarray, theta: float, l_s: float) -> float:
-        return 1.0 - self.c(f_ext, x_err, theta, l_s) / self.c_m
