@@ -149,9 +149,21 @@ def git_commit() -> str:
         return "?"
 
 
+def dirty_paths() -> list[str]:
+    """Source files under core/ and models/ that differ from the commit (the run used them)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--", "core", "models"], capture_output=True,
+                             text=True, cwd=Path(__file__).resolve().parents[2], timeout=5).stdout
+        return [ln[3:] for ln in out.splitlines() if ln.strip() and ln[3:].endswith(".py")]
+    except Exception:  # noqa: BLE001
+        return []
+
+
 def provenance(name: str, trials: int, workers: int, seed: int, timing: dict) -> list[str]:
+    dirty = dirty_paths()
+    note = (f" **plus uncommitted changes in {', '.join(dirty)}**" if dirty else "")
     return [f"Command: `reconcell experiment {name} --trials {trials} --workers {workers}` "
-            f"(seed {seed}, fixed in core/experiments; code at commit {git_commit()}, "
+            f"(seed {seed}, fixed in core/experiments; code at commit {git_commit()}{note}, "
             f"Python {platform.python_version()}).",
             f"Run time: {timing['sim_time_s']:.0f} s simulated in {timing['wall_time_s']:.0f} s wall on "
             f"{timing['workers']} worker process(es): real-time factor "
