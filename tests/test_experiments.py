@@ -123,3 +123,12 @@ def test_wiping_metrics_from_a_short_wipe():
     assert 1.0 - 1e-9 <= lo <= hi <= 2.0 + 1e-9
     assert m["force_mae_shaped_filtered_N"] >= 0 and 0.0 <= m["raw_below_1N_fraction"] <= 1.0
     json.dumps(m)
+
+
+def test_variants_cross_reference_each_other(tmp_path):
+    from core.experiments.bt_vs_fsm import run
+    run(trials=1, workers=1, out_dir=tmp_path, t_max=0.5, checks=False)
+    assert "Other variant" not in (tmp_path / "bt-vs-fsm.md").read_text()
+    run(trials=1, workers=1, out_dir=tmp_path, t_max=0.5, name="bt-vs-fsm-table1")
+    for name in ("bt-vs-fsm", "bt-vs-fsm-table1"):  # the first was re-rendered from its JSON
+        assert "Other variant" in (tmp_path / f"{name}.md").read_text(), name

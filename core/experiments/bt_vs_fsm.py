@@ -184,11 +184,11 @@ def _other_variants(name: str, out_dir: Path) -> list[str]:
     return out
 
 
-def _markdown(n: int, workers: int, t_max: float, s: dict, checks: list[dict], timing: dict,
-              settings: dict, name: str, override: dict, seed: int, out_dir: Path | None = None) -> list[str]:
+def _markdown(n: int, t_max: float, s: dict, checks: list[dict], settings: dict, name: str, override: dict,
+              prov: list[str], out_dir: Path | None = None) -> list[str]:
     bt, fsm, pr = s["bt"], s["fsm"], s["pairs"]
     L = [f"# BT vs FSM insertion, object A (A.1 §III-A), in simulation — centre: {_centre_text(override)}", ""]
-    L += provenance(name, n, workers, seed, timing) + [""]
+    L += prov + [""]
     L += ["## Result next to the paper", "",
           "| | BT (sim) | FSM (sim) | BT (paper) | FSM (paper) |", "|---|---|---|---|---|",
           f"| success rate | {_rate(bt)} | {_rate(fsm)} | 30 % | 21 % |",
@@ -302,13 +302,32 @@ def run(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike 
     report = {"experiment": name, "seed": seed, "trials": rows, "checks": chk, "summary": s, "paper": PAPER,
               "sampling": {"centre": centre, "sigma": table_i_sigma(centre, REL_SIGMA, PHASE_SIGMA),
                            "clip": "InsertionParams bounds (A.1 eq. 10)"},
-              "samples": samples, "t_max_s": t_max, "timing": timing, "sim_settings": settings}
-    write(out, name, _markdown(n, workers, t_max, s, chk, timing, settings, name, override, seed, out), report)
+              "samples": samples, "t_max_s": t_max, "timing": timing, "sim_settings": settings,
+              "provenance": provenance(name, n, workers, seed, timing)}
+    write(out, name, _markdown(n, t_max, s, chk, settings, name, override, report["provenance"], out), report)
+    for other in VARIANTS:  # their cross-reference to this report is now stale
+        if other != name:
+            rerender(other, out)
     print(f"{name}: success BT {100 * s['bt']['success_rate']:.0f} % vs FSM {100 * s['fsm']['success_rate']:.0f} % "
           f"(paper 30 % vs 21 %), time change on completed {_pct(s['time_change_completed'])} (paper −8.9 %); "
           f"real-time factor {batch.rtf_per_process:.1f} per process, {batch.rtf_total:.1f} overall; "
           f"wrote {out / name}.md")
     return report
+
+
+def rerender(name: str, out_dir: Path) -> bool:
+    """Rewrite ``name``'s markdown from its JSON (numbers and provenance as they were run), e.g.
+    to refresh its cross-reference to the other variant. False if there is no usable JSON."""
+    import json
+    f = out_dir / f"{name}.json"
+    try:
+        d = json.loads(f.read_text())
+        L = _markdown(len(d["samples"]), d["t_max_s"], d["summary"], d["checks"], d["sim_settings"], name,
+                      VARIANTS[name], d["provenance"], out_dir)
+    except (OSError, KeyError, ValueError, TypeError):
+        return False
+    (out_dir / f"{name}.md").write_text("\n".join(L) + "\n")
+    return True
 
 
 def run_table1(trials: int | None = None, workers: int = 2, out_dir: str | os.PathLike = REPORTS_DIR) -> dict:
