@@ -23,9 +23,13 @@ from core.skills.program import SkillProgram
 
 
 class ConstrainedSkill(SkillProgram):
-    """Subclasses give the start pose (p, R) of the tool tip, a ``task`` behaviour and
-    ``success``-related readouts; ``params`` must carry S_t, S_min, delta_c, K_max_trans,
-    K_max_rot, f_d, h_above, v_approach, v_contact, f_contact, force_limit, t_max."""
+    """Subclasses give the start pose (p, R) of the tool tip, a ``task`` behaviour, the fixture
+    readout that measures the task (``readout_key``, ``d_unit``) and its ``goal()``; ``params``
+    must carry S_t, S_min, delta_c, K_max_trans, K_max_rot, f_d, h_above, v_approach, v_contact,
+    f_contact, force_limit, t_max."""
+
+    readout_key = ""  # the key of obs.fixture_state, e.g. "lid_angle"
+    d_unit = "m"  # the readout's unit
 
     trace_columns = ("t", "f_meas", "v_axis", "f_d", "rho_imp", "rho_c", "rho_frc", "lambda", "progress",
                      "w_norm")
@@ -89,9 +93,21 @@ class ConstrainedSkill(SkillProgram):
             return self.impedance.torque(obs, self.p_d, self.R_d, self.twist_d)
         return self.cufic.compute(obs, self.target())
 
-    def progress(self) -> float:
-        """Task progress in [0, 1] (1: done), from the fixture readout."""
+    # ---- the task's fixture readout ------------------------------------------------------------
+    def readout(self) -> float:
+        return float(self.obs.fixture_state.get(self.readout_key, 0.0))
+
+    def goal(self) -> float:
+        """The readout at which the task is done (``d_unit``)."""
         raise NotImplementedError
+
+    def distance_to_goal(self, obs) -> float:
+        """Readout still to go (``d_unit``)."""
+        return max(self.goal() - self.readout(), 0.0)
+
+    def progress(self) -> float:
+        """Task progress in [0, 1] (1: done)."""
+        return min(max(self.readout() / self.goal(), 0.0), 1.0)
 
     def live(self) -> dict[str, float | str]:
         i = self.cufic._i
@@ -115,4 +131,5 @@ class ConstrainedSkill(SkillProgram):
             on = a[:, c.index("f_d")] > 0
             if on.any():
                 r["ee_angular_speed_mean"] = float(a[on, c.index("w_norm")].mean())  # rad/s
+        r[self.readout_key] = self.readout()
         return r

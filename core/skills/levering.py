@@ -32,27 +32,16 @@ class Lever(py_trees.behaviour.Behaviour):
         t = c.t - c.t_contact
         c.x_free[1] = p.B * math.sin(2 * math.pi * p.omega * t)  # eq. 25
         c.f_d = p.f_d
-        return Status.SUCCESS if c.lid_angle() > p.open_angle else Status.RUNNING
+        return Status.SUCCESS if c.readout() > p.open_angle else Status.RUNNING
 
 
 class LeveringSkill(ConstrainedSkill):
+    readout_key = "lid_angle"
+    d_unit = "rad"
+
     def __init__(self, params: LeveringParams, record: bool = False):
         p, R, _direction = lever_pose()  # nominal
         super().__init__(params, (p, R), Lever(self), "levering", record=record)
 
-    def lid_angle(self) -> float:
-        return float(self.obs.fixture_state.get("lid_angle", 0.0))
-
-    d_unit = "rad"
-
-    def distance_to_goal(self, obs) -> float:
-        """Lid angle still to go, rad."""
-        return max(self.params.open_angle - self.lid_angle(), 0.0)
-
-    def progress(self) -> float:
-        return min(max(self.lid_angle() / self.params.open_angle, 0.0), 1.0)
-
-    def result(self) -> dict:
-        r = super().result()
-        r["lid_angle"] = self.lid_angle()
-        return r
+    def goal(self) -> float:
+        return self.params.open_angle

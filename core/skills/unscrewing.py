@@ -29,24 +29,14 @@ class Unscrew(py_trees.behaviour.Behaviour):
         c = self.ctx
         c.x_free[:] = 0.0  # eq. 27
         c.f_d = c.params.f_d
-        return Status.SUCCESS if c.rise() >= c.params.rise_goal else Status.RUNNING
+        return Status.SUCCESS if c.readout() >= c.params.rise_goal else Status.RUNNING
 
 
 class UnscrewingSkill(ConstrainedSkill):
+    readout_key = "screw_rise"
+
     def __init__(self, params: UnscrewingParams, record: bool = False):
         super().__init__(params, screw_pose(), Unscrew(self), "unscrewing", record=record)
 
-    def rise(self) -> float:
-        return float(self.obs.fixture_state.get("screw_rise", 0.0))
-
-    def distance_to_goal(self, obs) -> float:
-        """Screw rise still to go, m."""
-        return max(self.params.rise_goal - self.rise(), 0.0)
-
-    def progress(self) -> float:
-        return min(max(self.rise() / self.params.rise_goal, 0.0), 1.0)
-
-    def result(self) -> dict:
-        r = super().result()
-        r["screw_rise"] = self.rise()
-        return r
+    def goal(self) -> float:
+        return self.params.rise_goal
