@@ -70,7 +70,6 @@ class CartesianImpedance(TaskSpaceLaw):
         self.K = np.array(self.p.stiffness, dtype=float)
         self._zeta = np.array(self.p.damping_ratio, dtype=float)
         self.D = np.zeros(6)
-        self._K_given = self.p.stiffness
         self._xt = self._xdt = [0.0] * 6
         self._KD = []
         self._accel_ff = self.p.inertia_feedforward
@@ -78,12 +77,8 @@ class CartesianImpedance(TaskSpaceLaw):
         self.wrench = np.zeros(6)
 
     def set_stiffness(self, stiffness) -> None:
-        """K(t) of eq. 2 (EE axes); damping follows the ratio. Passing the object of the previous
-        call again is a no-op, so a skill may call this every tick (pass a new array to change K)."""
-        if stiffness is self._K_given:
-            return
+        """K(t) of eq. 2 (EE axes); damping follows the ratio."""
         validate_stiffness("stiffness", stiffness)
-        self._K_given = stiffness
         self.K = np.array(stiffness, dtype=float)
         self._update_damping()
 

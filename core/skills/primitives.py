@@ -77,8 +77,8 @@ class Approach(py_trees.behaviour.Behaviour):
 class Contact(py_trees.behaviour.Behaviour):
     """Descend along ``ctx.axis_in`` (unit, base) from the approach pose at ``ctx.v_contact`` m/s
     until the axial contact force exceeds ``ctx.f_contact`` N or the TCP is already ``ctx.eps_in``
-    m past the entry (it went straight in), stiffness ``ctx.K_approach``, no F_ff. FAILURE if the target passes
-    ``ctx.contact_max_depth`` m without contact."""
+    m past the entry (it went straight in); stiffness ``ctx.K_approach``, no F_ff. FAILURE if the
+    target passes ``ctx.contact_max_depth`` m without contact."""
 
     def __init__(self, ctx, name: str = "Contact"):
         super().__init__(name)
