@@ -17,6 +17,7 @@ import numpy as np
 
 from core.cell import Cell, CellConfig
 from core.cell.camera import CameraConfig
+from core.cell.process import ProcessCell
 from core.cell.sim import SimOptions, Simulator
 from core.control.joint_hold import JointHold
 from core.ik import R_down, solve_ik
@@ -79,8 +80,8 @@ def _busy(stop: threading.Event) -> None:
             x += i * i
 
 
-def _paced(seconds: float, busy: bool) -> dict:
-    cell = Cell(CellConfig(mode="realtime"))
+def _paced(seconds: float, busy: bool, process: bool = False) -> dict:
+    cell = (ProcessCell if process else Cell)(CellConfig(mode="realtime"))
     stop = threading.Event()
     th = threading.Thread(target=_busy, args=(stop,), daemon=True) if busy else None
     cell.start()
@@ -99,6 +100,7 @@ def _paced(seconds: float, busy: bool) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry of `reconcell bench loop` (the ProcessCell runs need the caller's __main__ guard)."""
     ap = argparse.ArgumentParser(prog="reconcell bench loop", description=__doc__)
     ap.add_argument("--ticks", type=int, default=5000, help="ticks per cost measurement (default 5000)")
     ap.add_argument("--paced-seconds", type=float, default=30.0, help="length of each paced run, s")
@@ -116,11 +118,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:<8}{cam:<8}{r['bare_us']:9.1f}{r['loop_us']:9.1f}{s['physics']:9.1f}"
                   f"{s['dynamics']:9.1f}{s['control']:9.1f}{s['sensing']:9.1f}{s['bookkeeping']:9.1f}"
                   f"{r['overhead_ratio']:10.2f}")
-    alone = _paced(args.paced_seconds, busy=False)
-    busy = _paced(args.paced_seconds, busy=True)
-    print(f"\npaced {args.paced_seconds:.0f} s alone: late {alone['late_ticks']}/{alone['ticks']} "
-          f"= {alone['late_fraction']:.5f}; beside a busy thread: late {busy['late_ticks']}/"
-          f"{busy['ticks']} = {busy['late_fraction']:.5f} (goal < 0.001)")
+    paced = {}
+    print(f"\npaced {args.paced_seconds:.0f} s, late ticks (> 1 ms behind schedule; goal < 0.001):")
+    for where in ("thread", "process"):
+        for busy in (False, True):
+            r = paced[(where, busy)] = _paced(args.paced_seconds, busy=busy, process=where == "process")
+            print(f"  loop in a {where:<8} {'beside a busy thread' if busy else 'alone':<21} "
+                  f"{r['late_ticks']:>6}/{r['ticks']:<6} = {r['late_fraction']:.5f}")
+    alone, busy = paced[("thread", False)], paced[("thread", True)]
     figures = {
         "bare_rtf": round(with_cam["press"]["bare_rtf"], 2),
         "loop_rtf": round(with_cam["press"]["loop_rtf"], 2),
@@ -132,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         "free_overhead_ratio_camera_off": round(no_cam["free"]["overhead_ratio"], 3),
         "late_fraction": alone["late_fraction"],
         "late_fraction_busy": busy["late_fraction"],
+        "late_fraction_process": paced[("process", False)]["late_fraction"],
+        "late_fraction_process_busy": paced[("process", True)]["late_fraction"],
     }
     print(json.dumps(figures))
     return 0

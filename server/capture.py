@@ -64,6 +64,13 @@ class RunCapture:
     def rate_hz(self) -> float:
         return 1.0 / (self.dt * self.stride)
 
+    def start_at(self, t_start: float) -> None:
+        """The loop reports when the program really started (s, sim time): drop earlier rows."""
+        self.t_start = t_start
+        keep = [{k: v[c["t"] >= t_start - self.dt / 2] for k, v in c.items()} for c in self._chunks]
+        self._chunks = [c for c in keep if len(c["t"])]
+        self._rows = sum(len(c["t"]) for c in self._chunks)
+
     def arrays(self) -> dict[str, np.ndarray]:
         if not self._chunks:
             return {"t": np.zeros(0)}

@@ -11,6 +11,7 @@ to running, harvests telemetry (4 Hz) and writes finished runs in one transactio
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -46,6 +47,11 @@ def _cell_api():
     return Cell, CellConfig, commands
 
 
+def _process_cell():
+    from core.cell.process import ProcessCell
+    return ProcessCell
+
+
 _NO_REGISTRY: dict = {}
 
 
@@ -71,7 +77,8 @@ class CellService:
         self.task = settings.initial_task
         self.scene = SceneConfig.for_task(self.task)
         Cell, CellConfig, self.commands = _cell_api()
-        factory = cell_factory or (lambda scene: Cell(CellConfig(scene=scene, mode=settings.cell_mode)))
+        cell_cls = _process_cell() if settings.cell_isolation == "process" else Cell
+        factory = cell_factory or (lambda scene: cell_cls(CellConfig(scene=scene, mode=settings.cell_mode)))
         self.cell = factory(self.scene)
         self._lock = threading.RLock()  # guards _active, task/scene and the submit order
         self._active: _Active | None = None
@@ -182,7 +189,9 @@ class CellService:
             if self._active is not None:
                 raise conflict(f"run {self._active.run_id} ({self._active.skill}) is active; abort it or wait",
                                active_run=self._active.run_id)
-            program = spec.make_program(parsed)  # before any state change: a bad program changes nothing
+            # a factory, built where the loop runs (a behavior tree holds generators and cannot be
+            # pickled into the cell's process); its parameters were validated above
+            program = functools.partial(spec.make_program, parsed)
             reset = task is not None and task != self.task
             new_scene = self._SceneConfig.for_task(task) if reset else self.scene
             # the row and the command succeed together or not at all: the row is committed only
@@ -201,6 +210,9 @@ class CellService:
                     self.cell.submit(self.commands.StartProgram(program=program, run_id=row.id))
                 except self.commands.CommandError as e:
                     raise conflict(f"the cell refused to start {spec.name}: {e}", **self._cell_state()) from None
+                except Exception as e:  # the program could not be built: no run is recorded
+                    log.exception("building %s failed", spec.name)
+                    raise ApiError(500, f"{spec.name} could not be built: {type(e).__name__}: {e}") from None
             dt = float(getattr(self.cell.telemetry, "dt", 0.001))
             self._active = _Active(row.id, spec.name, RunCapture(t0, dt), time.monotonic())
             return row
@@ -284,12 +296,14 @@ class CellService:
 
     # ---- faults & scene -----------------------------------------------------------------------
     def _reset_to(self, task: str, scene, timeout: float = 10.0) -> None:
+        gen = self.cell.snapshot().scene.get("generation", 0)
         try:
             self.cell.submit(self.commands.Reset(scene=scene))
         except self.commands.CommandError as e:
             raise conflict(f"the cell refused the reset: {e}", **self._cell_state()) from None
         deadline = time.monotonic() + timeout
-        while self.cell.scene is not scene:  # the loop swaps the prepared simulator in at its next tick
+        # the loop swaps the prepared simulator in at its next tick and publishes it
+        while self.cell.snapshot().scene.get("generation", 0) <= gen:
             if time.monotonic() > deadline:
                 raise ApiError(503, f"the cell did not take the new scene within {timeout:g} s")
             time.sleep(0.002)
@@ -434,13 +448,16 @@ class CellService:
                 result = ev.get("result") or {}
                 res = result if isinstance(result, dict) else {}
                 reason = ev.get("reason") or res.get("reason") or res.get("failure_reason")
-                self._finish(a, status, result, reason, t_end=ev.get("t"))
+                self._finish(a, status, result, reason, t_end=ev.get("t"), t_start=ev.get("t_start"))
 
-    def _finish(self, a: _Active, status: str, result: dict, reason: str | None, t_end: float | None = None) -> None:
+    def _finish(self, a: _Active, status: str, result: dict, reason: str | None, t_end: float | None = None,
+                t_start: float | None = None) -> None:
         """Close the active run: status, result and telemetry in one transaction."""
         t_now = float(self.snapshot().get("t", 0.0))
         try:
             a.capture.harvest(self.cell.telemetry, t_now, t_end=t_end)
+            if t_start is not None:
+                a.capture.start_at(t_start)
         except Exception:  # a failed harvest must not keep the run open forever
             log.exception("final telemetry harvest of run %s", a.run_id)
         arrays = a.capture.arrays()

@@ -34,6 +34,9 @@ class Settings:
     #: the scene the cell starts in (a TASK_SCENES key)
     initial_task: str = "free"
     cell_mode: str = "realtime"
+    #: "process": the 1 kHz loop runs in a child process (core.cell.process.ProcessCell) and shares
+    #: no GIL with the server's threads; "thread": in this process (core.cell.Cell)
+    cell_isolation: str = "process"
     #: False runs without the viser 3D view (API tests, benchmarks of the REST path alone)
     viewer: bool = True
     #: extra browser origins allowed besides the dashboard's own (e.g. a reverse proxy)

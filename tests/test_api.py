@@ -82,7 +82,7 @@ def test_run_whole_life(client):
     assert done["status"] == "succeeded"
     assert done["result"]["outcome"] == "succeeded" and done["result"]["held_s"] == pytest.approx(0.5, abs=0.01)
     assert done["finished_at"] and done["started_at"] and done["exception_id"] is None
-    assert done["t_end"] - done["t_start"] == pytest.approx(0.5, abs=0.05)
+    assert done["t_end"] - done["t_start"] == pytest.approx(0.5, abs=0.05), (done["t_start"], done["t_end"])
     page = client.get("/api/runs", params={"limit": 5}).json()
     assert page["items"][0]["id"] == run["id"] and page["total"] >= 1
     tel = client.get(f"/api/runs/{run['id']}/telemetry", params={"fields": "p_tcp,tank_imp", "rate": 100}).json()

@@ -41,9 +41,11 @@ MODES = ("realtime", "fast", "paused")
 SWITCH_INTERVAL = 1e-4
 
 
-#: In real-time mode a tick may run up to this much before its wall-clock time: waking once per
-#: two ticks halves the sleeps, whose wake-up latency (≈ 0.2 ms here) is the main jitter.
-REALTIME_LEAD = 1e-3
+#: In real-time mode a tick may run up to this much before its wall-clock time, so the loop
+#: wakes once per ~4 ticks and runs them back-to-back: each wake-up costs ≈ 0.1-0.2 ms of
+#: latency here, and each GIL hand-over beside busy threads more. Measured side by side
+#: (`reconcell bench loop`): a 4 ms lead about halves the late ticks of a 1 ms lead.
+REALTIME_LEAD = 4e-3
 
 
 @dataclass
@@ -55,12 +57,12 @@ class CellConfig:
 
 
 class Cell:
-    def __init__(self, config: CellConfig | None = None):
+    def __init__(self, config: CellConfig | None = None, telemetry: TelemetryBuffer | None = None):
         self.config = config or CellConfig()
         if self.config.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.config.mode!r}")
-        self.telemetry = TelemetryBuffer(self.config.options.telemetry_seconds,
-                                         self.config.scene.timestep)
+        self.telemetry = telemetry or TelemetryBuffer(self.config.options.telemetry_seconds,
+                                                      self.config.scene.timestep)
         self._sim = Simulator(self.config.scene, self.config.options, self.telemetry)
         self._queue: collections.deque = collections.deque()
         self._wake = threading.Event()
@@ -71,6 +73,8 @@ class Cell:
         self._thread: threading.Thread | None = None
         self._events: collections.deque = collections.deque(maxlen=1000)
         self._run_id: str | None = None
+        self._run_t0 = 0.0
+        self._generation = 0  # scenes swapped in so far (each Reset is one)
         self._late_ticks = 0
         self._ticks = 0
         self._snapshot: Snapshot = self._make_snapshot(0.0)
@@ -129,6 +133,8 @@ class Cell:
         """Validate and enqueue a command; raises CommandError with the reason if invalid."""
         if not hasattr(cmd, "validate"):
             raise C.CommandError(f"not a cell command: {type(cmd).__name__}")
+        if isinstance(cmd, C.StartProgram) and cmd.is_factory():
+            cmd.program = cmd.program()  # built here, off the loop thread
         cmd.validate()
         snap = self._snapshot
         if isinstance(cmd, (C.StartProgram, C.JointTorque)):
@@ -216,8 +222,10 @@ class Cell:
         self._publish()
 
     def _finish(self, status: str, result: dict, hold: bool = True) -> None:
+        """``t_start``/``t``: sim time, s, at which the program was installed / ended."""
         self._events.append({"run_id": self._run_id, "status": status, "result": result,
-                             "t": self._sim.t, "program": getattr(self._sim.program, "name", "?")})
+                             "t_start": self._run_t0, "t": self._sim.t,
+                             "program": getattr(self._sim.program, "name", "?")})
         self._run_id = None
         if hold:
             self._sim.hold()
@@ -232,8 +240,10 @@ class Cell:
                     self._finish("aborted", {"outcome": "aborted", "reason": "replaced by a new program"})
                 sim.set_program(cmd.program)
                 self._run_id = cmd.run_id
+                self._run_t0 = sim.t
             elif isinstance(cmd, C.JointTorque):
                 sim.set_program(OpenLoopTorque(cmd.tau, cmd.duration))
+                self._run_t0 = sim.t
             elif isinstance(cmd, C.AbortProgram):
                 if self._run_id is not None or not isinstance(sim.program, JointHold):
                     res = {"outcome": "aborted", "reason": cmd.reason}
@@ -247,6 +257,8 @@ class Cell:
                     self._finish("aborted", {"outcome": "aborted", "reason": "cell reset"})
                 self._sim = cmd.prepared
                 self._sim.telemetry.clear()
+                self._generation += 1
+                self._next_pub = 0.0  # publish the new scene at once
             elif isinstance(cmd, C.Push):
                 sim.push(cmd.body, cmd.wrench, cmd.duration)
             elif isinstance(cmd, C.ProgramInput):
@@ -284,7 +296,8 @@ class Cell:
                      "status": sim.program.status(), "info": info},
             fault=None if f is None else {"reason": f.reason, "t": f.t, "frozen": f.frozen},
             scene={"tool": sim.scene.tool, "fixtures": list(sim.scene.fixtures),
-                   "fixture_offsets": {k: list(v) for k, v in sim.scene.fixture_offsets.items()}},
+                   "fixture_offsets": {k: list(v) for k, v in sim.scene.fixture_offsets.items()},
+                   "generation": self._generation},
             loop=LoopStats(mode=self._mode, ticks=self._ticks, rtf=rtf, late_ticks=self._late_ticks,
                            tick_us=sim.timing.per_tick_us()),
         )

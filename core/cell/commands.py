@@ -32,10 +32,18 @@ def _finite_vector(name: str, v, n: int, bound: float) -> np.ndarray:
 
 @dataclass
 class StartProgram:
-    """Run ``program`` (see core.control.base.Program); refused while another runs or a fault is set."""
+    """Run ``program`` (see core.control.base.Program); refused while a fault is set.
+
+    ``program`` may also be a zero-argument factory that returns the Program: the cell calls it
+    when the command is submitted. A factory that pickles (e.g. ``functools.partial`` of a
+    skill's ``make_program`` and its parameters) can cross into a ProcessCell, where a built
+    behavior tree (it holds generators) cannot."""
 
     program: Any
-    run_id: str | None = None
+    run_id: Any = None
+
+    def is_factory(self) -> bool:
+        return callable(self.program) and not callable(getattr(self.program, "tick", None))
 
     def validate(self) -> None:
         for attr in ("start", "tick", "status", "info", "result", "on_input"):

@@ -36,13 +36,31 @@ _INFO_START = COLUMNS[INFO_FIELDS[0]].start
 
 
 class TelemetryBuffer:
-    def __init__(self, seconds: float = 10.0, dt: float = 0.001, margin: float = 2.0):
+    """``shm``: a multiprocessing SharedMemory of :meth:`nbytes` bytes to hold the rows and the
+    row count, so a loop in another process writes what this process reads (ProcessCell)."""
+
+    def __init__(self, seconds: float = 10.0, dt: float = 0.001, margin: float = 2.0, shm=None):
         self.dt = dt
         self.readable = int(round(seconds / dt))
         self.capacity = self.readable + int(round(margin / dt))
-        self._buf = np.full((self.capacity, WIDTH), np.nan)
-        self._count = 0  # rows written in total (published after each write)
+        if shm is None:
+            self._meta = np.zeros(1, dtype=np.int64)
+            self._buf = np.full((self.capacity, WIDTH), np.nan)
+        else:
+            self._meta = np.ndarray((1,), dtype=np.int64, buffer=shm.buf)
+            self._buf = np.ndarray((self.capacity, WIDTH), dtype=np.float64, buffer=shm.buf, offset=8)
+        self._shm = shm
+        self._n = int(self._meta[0])  # the writer's own count; readers use the published one
         self._info = np.full(len(INFO_FIELDS), np.nan)
+
+    @staticmethod
+    def nbytes(seconds: float = 10.0, dt: float = 0.001, margin: float = 2.0) -> int:
+        return 8 + (int(round(seconds / dt)) + int(round(margin / dt))) * WIDTH * 8
+
+    @property
+    def _count(self) -> int:
+        """Rows written in total, as published (after each row is complete)."""
+        return int(self._meta[0])
 
     @property
     def fields(self) -> list[str]:
@@ -50,7 +68,8 @@ class TelemetryBuffer:
 
     def write(self, core_row: np.ndarray, info: dict) -> None:
         """``core_row``: the CORE_FIELDS values concatenated (width _INFO_START)."""
-        row = self._buf[self._count % self.capacity]
+        n = self._n
+        row = self._buf[n % self.capacity]
         row[:_INFO_START] = core_row
         if info:
             vals = self._info
@@ -62,10 +81,12 @@ class TelemetryBuffer:
             row[_INFO_START:] = vals
         else:
             row[_INFO_START:] = np.nan
-        self._count += 1
+        self._n = n + 1
+        self._meta[0] = n + 1
 
     def clear(self) -> None:
-        self._count = 0
+        self._n = 0
+        self._meta[0] = 0
 
     def last(self, n: int, fields: list[str] | None = None) -> dict[str, np.ndarray]:
         """The last ``n`` rows (at most the readable window), oldest first."""

@@ -17,6 +17,9 @@ from core.skills.insertion_params import InsertionParams
 
 @dataclass(frozen=True)
 class SkillSpec:
+    """Module-level functions only (no lambdas): a spec must pickle, so that a factory
+    ``functools.partial(spec.make_program, params)`` can cross into the cell's process."""
+
     name: str
     description: str
     params_model: type[BaseModel]
@@ -61,16 +64,20 @@ def _wiping(params, record):
     return WipingSkill(params, record=record)
 
 
+def _insertion_scene(params) -> str:
+    return f"insertion_{params.object}"
+
+
 def _specs() -> dict[str, SkillSpec]:
     out = {
         "insertion": SkillSpec(
             "insertion", "peg-in-hole for objects A-D (A.1): behavior tree of Fig. 2, or the FSM "
             "baseline with method=fsm", InsertionParams, "insertion_A", _insertion,
-            scene_of=lambda p: f"insertion_{p.object}"),
+            scene_of=_insertion_scene),
         "insertion_fsm": SkillSpec(
             "insertion_fsm", "peg-in-hole with the FSM baseline of A.1 Fig. 2 (upper): wiggles "
             "until done", InsertionParams, "insertion_A", _insertion,
-            scene_of=lambda p: f"insertion_{p.object}", preset=(("method", "fsm"),)),
+            scene_of=_insertion_scene, preset=(("method", "fsm"),)),
     }
     try:
         from core.skills.levering_params import LeveringParams
