@@ -18,6 +18,7 @@ import logging
 import multiprocessing as mp
 import pickle
 import queue
+import signal
 import threading
 import time
 from multiprocessing import shared_memory
@@ -35,6 +36,8 @@ _ACK_TIMEOUT = 30.0  # s: a Reset compiles a scene (≈ 0.1-0.5 s); generous for
 
 def _child(config: CellConfig, shm_name: str, down: mp.Queue, up: mp.Queue) -> None:
     """The child's main thread: owns the Cell, executes what comes down, publishes what comes up."""
+    # Ctrl-C reaches the whole process group; the parent decides when the cell stops
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=shm_name)
     # Import the skills now: an import holds the GIL for long stretches, which would starve the
     # running loop if the first skill run's unpickling did it.
