@@ -270,7 +270,7 @@ class Cell:
             return
         self._next_pub = now + 1.0 / self.config.snapshot_hz
         wall = now - self._pub_wall
-        if wall > 0.05:
+        if wall > 0.5:  # over half a second: a catch-up after a stall is not a speed-up
             self._rtf = (self._sim.t - self._pub_sim) / wall
             self._pub_wall, self._pub_sim = now, self._sim.t
         self._snapshot = self._make_snapshot(self._rtf)

@@ -13,7 +13,7 @@ import numpy as np
 class LoopStats:
     mode: str
     ticks: int
-    rtf: float  # real-time factor over the last publish interval
+    rtf: float  # real-time factor (sim time / wall time) over the last ≥ 0.5 s
     late_ticks: int  # ticks more than 1 ms behind schedule (realtime mode)
     tick_us: dict  # mean cost per tick phase, µs
 
