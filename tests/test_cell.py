@@ -47,30 +47,26 @@ def test_step_n_is_deterministic():
     assert np.array_equal(a, b)
 
 
-def test_realtime_mode_keeps_wall_clock_pace():
-    c = Cell(CellConfig(mode="realtime"))
+def _measured_rtf(mode: str, seconds: float = 1.0) -> float:
+    """Sim time over wall time of a running cell, after a short warm-up."""
+    c = Cell(CellConfig(mode=mode))
     c.start()
     try:
         time.sleep(0.3)
         s0, w0 = c.snapshot().t, time.perf_counter()
-        time.sleep(1.0)
+        time.sleep(seconds)
         s1, w1 = c.snapshot().t, time.perf_counter()
     finally:
         c.stop()
-    assert (s1 - s0) / (w1 - w0) == pytest.approx(1.0, abs=0.05)
+    return (s1 - s0) / (w1 - w0)
+
+
+def test_realtime_mode_keeps_wall_clock_pace():
+    assert _measured_rtf("realtime") == pytest.approx(1.0, abs=0.05)
 
 
 def test_fast_mode_runs_faster_than_real_time():
-    c = Cell(CellConfig(mode="fast"))
-    c.start()
-    try:
-        time.sleep(0.3)
-        s0, w0 = c.snapshot().t, time.perf_counter()
-        time.sleep(1.0)
-        s1, w1 = c.snapshot().t, time.perf_counter()
-    finally:
-        c.stop()
-    assert (s1 - s0) / (w1 - w0) > 2.0
+    assert _measured_rtf("fast") > 2.0
 
 
 def test_paused_mode_does_not_advance(cell):
