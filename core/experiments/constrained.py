@@ -331,7 +331,7 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
             out.append(f"- {len(jumpy)}/{len(rows)} runs show one-tick jumps of the measured force along z by more than 20 N "
                        f"(largest {max(m['f_jump_max'] for m in jumpy):.0f} N in 1 ms): contact impulses; an inspected ‖ω‖ peak of an "
                        "unpushed trial came from one."
-                       + (" One inspected case (trial 5, seed 20240602, 1.36 s after contact) was MuJoCo's collider "
+                       + (" One inspected case (trial 5, seed 20240602, ≈ 1.4 s after contact, ‖ω‖ 0.56 rad/s) was MuJoCo's collider "
                           "reporting a 5.8 mm bit–head penetration for a single step at a light face-to-face touch of "
                           "the two cylinders (driver_bit, screw_head)." if task.name == "unscrewing" else ""))
     out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
