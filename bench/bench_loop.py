@@ -99,6 +99,24 @@ def _paced(seconds: float, busy: bool, process: bool = False) -> dict:
             "rtf": ticks * 1e-3 / seconds}
 
 
+def _timer_baseline(seconds: float) -> dict:
+    """The machine's own pacing jitter: a loop that does nothing but sleep to a 1 kHz schedule,
+    counted like the cell's ticks. On this VM it is late too (the vCPU is descheduled for
+    several ms at a time; even a busy-waiting loop sees it), so the cell's figure is read
+    against this one."""
+    n = int(seconds * 1000)
+    late = 0
+    nxt = time.perf_counter()
+    for _ in range(n):
+        nxt += 1e-3
+        now = time.perf_counter()
+        if nxt > now:
+            time.sleep(nxt - now)
+        if time.perf_counter() - nxt > 1e-3:
+            late += 1
+    return {"ticks": n, "late_ticks": late, "late_fraction": late / n}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry of `reconcell bench loop` (the ProcessCell runs need the caller's __main__ guard)."""
     ap = argparse.ArgumentParser(prog="reconcell bench loop", description=__doc__)
@@ -120,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['overhead_ratio']:10.2f}")
     paced = {}
     print(f"\npaced {args.paced_seconds:.0f} s, late ticks (> 1 ms behind schedule; goal < 0.001):")
+    timer = _timer_baseline(args.paced_seconds)
+    print(f"  an empty sleep-paced loop (the machine) {timer['late_ticks']:>6}/{timer['ticks']:<6} "
+          f"= {timer['late_fraction']:.5f}")
     for where in ("thread", "process"):
         for busy in (False, True):
             r = paced[(where, busy)] = _paced(args.paced_seconds, busy=busy, process=where == "process")
@@ -139,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "late_fraction_busy": busy["late_fraction"],
         "late_fraction_process": paced[("process", False)]["late_fraction"],
         "late_fraction_process_busy": paced[("process", True)]["late_fraction"],
+        "late_fraction_timer_baseline": timer["late_fraction"],
     }
     print(json.dumps(figures))
     return 0
