@@ -21,11 +21,13 @@ CAMERA_SKILLS = {"wiping"}
 
 
 def _clean(x: Any) -> Any:
-    """JSON-safe copy: NaN/inf → None, numpy scalars → float."""
+    """JSON-safe copy: NaN/inf → None, numpy arrays and scalars → Python."""
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {str(k): _clean(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_clean(v) for v in x]
+    if hasattr(x, "tolist") and hasattr(x, "ndim") and x.ndim > 0:
+        return _clean(x.tolist())
     if hasattr(x, "item") and not isinstance(x, (str, bytes)):
         x = x.item()
     if isinstance(x, float) and not math.isfinite(x):
