@@ -17,6 +17,16 @@ def blackman_window(n: int) -> np.ndarray:
     return w / w.sum()  # eq. 5
 
 
+def blackman_smooth(x: np.ndarray, n: int = 50) -> np.ndarray:
+    """The A.1 eq. 6 filter applied to a whole recorded series at once (for figures and reports;
+    the loop uses :class:`BlackmanFilter`). Causal; the first n−1 samples are left as they are."""
+    if len(x) < n:
+        return x
+    y = np.convolve(x, blackman_window(n))[: len(x)]
+    y[: n - 1] = x[: n - 1]
+    return y
+
+
 class BlackmanFilter:
     """Causal convolution X̃ = X * w (A.1 eq. 6) of a scalar stream, O(N) per sample.
 

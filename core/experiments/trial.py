@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.estimation.filters import blackman_smooth as smooth
 from core.skills.runner import _clean
 
 @dataclass(frozen=True)
@@ -34,16 +35,6 @@ class TrialSpec:
     #: an external push on the tool the skill does not know about: (delay s after the skill's
     #: contact, fx, fy, fz N in base axes, duration s), or None
     push: tuple[float, float, float, float, float] | None = None
-
-
-def smooth(x: np.ndarray, n: int = 50) -> np.ndarray:
-    """Causal A.1 eq. 6 filter of a whole series; the first n−1 samples are left as they are."""
-    from core.estimation.filters import blackman_window
-    if len(x) < n:
-        return x
-    y = np.convolve(x, blackman_window(n))[: len(x)]
-    y[: n - 1] = x[: n - 1]
-    return y
 
 
 def run_trial(spec: TrialSpec) -> dict:

@@ -14,16 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from core.estimation.filters import blackman_window  # noqa: E402
-
-
-def _smooth(x: np.ndarray, n: int = 50) -> np.ndarray:
-    """Causal eq. 6 filter of a whole recorded series (for plotting only)."""
-    if len(x) < n:
-        return x
-    y = np.convolve(x, blackman_window(n))[: len(x)]
-    y[: n - 1] = x[: n - 1]
-    return y
+from core.estimation.filters import blackman_smooth as _smooth  # noqa: E402
 
 
 def _col(prog, name):
