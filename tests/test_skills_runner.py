@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from core.cell.camera import CameraConfig
@@ -52,3 +53,21 @@ def test_cli_assignments_and_listing():
         parse_assignments(["K_xyz"])
     text = describe_skills()
     assert "a_rz = 3.228  allowed range [0.0, 5.0]" in text and "unscrewing:" in text
+
+
+def test_insertion_reports_its_target_and_goal_for_the_3d_view():
+    from models.fixtures import hole_pose
+
+    spec = SKILLS["insertion"]
+    params = spec.params_model()
+    sim = Simulator(SceneConfig.for_task(spec.scene_for(params)), SimOptions(camera=CameraConfig(rate_hz=0)))
+    prog = spec.make_program(params)
+    sim.set_program(prog)
+    sim.run(300)
+    info = sim.last_info
+    target = np.array([info["target_x"], info["target_y"], info["target_z"]])
+    goal = np.array([info["goal_x"], info["goal_y"], info["goal_z"]])
+    p_hole, R_hole = hole_pose(params.object)
+    assert np.allclose(target, prog.p_d)  # the set-point the impedance law tracks this tick
+    assert np.allclose(goal, p_hole + prog.depth_goal * R_hole[:, 2])  # down the hole
+    assert goal[2] < p_hole[2] < target[2]  # approaching from above

@@ -187,6 +187,9 @@ class InsertionSkill(SkillProgram):
                 self.p_d, self.R_d = obs.dyn.p_tcp.copy(), obs.dyn.R_tcp.copy()
         return self.impedance.torque(obs, self.p_d, self.R_d, self.twist_d, wrench_ff_ee=self.F_ff_ee)
 
+    def goal_position(self) -> np.ndarray:
+        return self.p_goal  # the TCP fully inserted
+
     def distance_to_goal(self, obs: Observation) -> float:
         # |p − p_goal|² with p_goal = p_hole + depth_goal·axis_in, from this tick's (p − p_hole)
         g = self.depth_goal

@@ -96,6 +96,10 @@ class SkillProgram:
     def tanks(self) -> dict[str, float]:
         return {}
 
+    def goal_position(self) -> np.ndarray | None:
+        """Where the skill is headed, base frame, m (shown as the goal frame in the 3D view)."""
+        return None
+
     def trace_row(self, obs: Observation) -> tuple[float, ...]:
         return ()
 
@@ -175,6 +179,12 @@ class SkillProgram:
 
     def info(self) -> dict[str, float | str]:
         out: dict[str, float | str] = {"bt_node": self._tip, "skill_t": self.t}
+        p_d = getattr(self, "p_d", None)  # the impedance set-point the behaviours wrote: the target
+        if p_d is not None:
+            out["target_x"], out["target_y"], out["target_z"] = p_d.tolist()
+        goal = self.goal_position()
+        if goal is not None:
+            out["goal_x"], out["goal_y"], out["goal_z"] = goal.tolist()
         out.update(self.live())
         for k, v in self.tanks().items():
             out[k] = v
