@@ -251,3 +251,23 @@ def test_a_crashing_program_fails_its_run_and_the_loop_goes_on(cell):
     t = snap.t
     assert cell.step(10).t == pytest.approx(t + 0.01)  # the loop still runs
     assert np.abs(cell.snapshot().dq).max() < 0.05  # and the robot holds
+
+
+def test_a_reset_in_realtime_mode_keeps_the_pace():
+    """The new simulator starts at t = 0; the loop must not sprint to catch up with the wall
+    time that passed since the cell started."""
+    c = Cell(CellConfig(mode="realtime"))
+    c.start()
+    try:
+        time.sleep(1.5)
+        late0 = c.snapshot().loop.late_ticks
+        c.submit(C.Reset())
+        time.sleep(0.3)
+        s0, w0 = c.snapshot(), time.perf_counter()
+        time.sleep(0.5)
+        s1, w1 = c.snapshot(), time.perf_counter()
+    finally:
+        c.stop()
+    assert s0.t < 0.6  # no sprint: 0.3 s after the reset, about 0.3 s of sim time
+    assert (s1.t - s0.t) / (w1 - w0) == pytest.approx(1.0, abs=0.1)
+    assert s1.loop.late_ticks - late0 < 200  # a sprint would count ~1500 late ticks

@@ -170,12 +170,15 @@ class Cell:
         dt = self._sim.dt
         sched_wall = time.perf_counter()
         sched_sim = self._sim.t
-        last_mode = None
+        last_mode, anchored = None, None
         try:
             while not self._stop.is_set():
                 mode = self._mode
-                if mode != last_mode:  # re-anchor the schedule on every mode change
-                    sched_wall, sched_sim, last_mode = time.perf_counter(), self._sim.t, mode
+                # re-anchor the schedule on every mode change and every reset (a new simulator
+                # restarts sim time at 0: against the old anchor it would sprint to catch up)
+                if mode != last_mode or self._sim is not anchored:
+                    sched_wall, sched_sim = time.perf_counter(), self._sim.t
+                    last_mode, anchored = mode, self._sim
                 if mode == "paused":
                     if self._steps_pending == 0:
                         self._drain()
