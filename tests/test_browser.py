@@ -165,6 +165,14 @@ def test_fault_panel(page, srv):
                            timeout=20_000)
     assert "peg_board moved by (2.0, 0.0) mm" in page.inner_text("#fault-list")
     page.select_option("#task", "free")
+    # a scene change from elsewhere (a script) reaches the page over the telemetry: the
+    # operator's pick must survive it
+    with srv.client() as c:
+        assert c.post("/api/faults", json={"kind": "perturb_fixture", "fixture": "peg_board",
+                                           "dx": 0.003, "dy": 0.0}).status_code == 201
+    page.wait_for_function("document.getElementById('fault-list').textContent.includes('(3.0, 0.0)')",
+                           timeout=20_000)
+    assert page.eval_on_selector("#task", "el => el.value") == "free"
     page.click("#reset-btn")
     page.wait_for_function("document.getElementById('fault-msg').textContent.includes('reset to free')",
                            timeout=20_000)

@@ -7,7 +7,7 @@ import { LivePlot } from "./plots.js";
 const $ = (id) => document.getElementById(id);
 const FINAL = new Set(["succeeded", "failed", "aborted"]);
 const WS_FIELDS = "p_tcp,v_tcp,wrench_ext,program,fault,loop,mode,contacts,scene";
-const state = { skills: [], activeRun: null, historyOffset: 0, lastT: null, scene: null };
+const state = { skills: [], activeRun: null, historyOffset: 0, lastT: null, scene: null, taskPicked: false };
 
 function say(el, text, kind = "info") { el.textContent = text; el.className = `msg ${kind}`; }
 
@@ -171,11 +171,16 @@ async function loadFaults() {
   const f = await api("GET", "/api/faults");
   const sc = f.scene;
   $("scene-label").textContent = `scene ${sc.task}, tool ${sc.tool}`;
-  $("fixture").replaceChildren(...sc.fixtures.map((x) => new Option(x, x)));
   $("perturb-btn").disabled = sc.fixtures.length === 0;
   const task = $("task");
   if (!task.options.length) task.replaceChildren(...sc.tasks.map((t) => new Option(t, t)));
-  task.value = sc.task;
+  // follow the cell's scene, unless the operator has picked another one to reset to: a scene
+  // change arriving over the telemetry must not overwrite that choice
+  if (!state.taskPicked) task.value = sc.task;
+  const fixture = $("fixture");
+  const keep = fixture.value;  // likewise the fixture picked for the next perturbation
+  fixture.replaceChildren(...sc.fixtures.map((x) => new Option(x, x)));
+  if (sc.fixtures.includes(keep)) fixture.value = keep;
   $("fault-list").replaceChildren(...f.items.slice(0, 5).map((x) => {
     const li = document.createElement("li");
     li.textContent = x.kind === "reset" ? `reset → ${x.task}` :
@@ -206,7 +211,12 @@ async function main() {
     const mm = (id) => { const v = $(id).value; return v === "" || isNaN(Number(v)) ? v : Number(v) / 1000; };
     inject({ kind: "perturb_fixture", fixture: $("fixture").value, dx: mm("dx"), dy: mm("dy") });
   };
-  $("reset-btn").onclick = () => inject({ kind: "reset", task: $("task").value });
+  $("task").onchange = () => { state.taskPicked = true; };
+  $("reset-btn").onclick = async () => {
+    await inject({ kind: "reset", task: $("task").value });
+    state.taskPicked = false;  // from now on the select follows the cell's scene again
+    loadFaults().catch(() => {});
+  };
   $("token").value = token();
   $("token").onchange = (e) => setToken(e.target.value);
 
