@@ -62,7 +62,9 @@ def _measured_rtf(mode: str, seconds: float = 1.0) -> float:
 
 
 def test_realtime_mode_keeps_wall_clock_pace():
-    assert _measured_rtf("realtime") == pytest.approx(1.0, abs=0.05)
+    # over 2 s: this VM stalls threads for up to ~50 ms, which a stale snapshot turns into an
+    # error of up to 2.5 % of the window
+    assert _measured_rtf("realtime", seconds=2.0) == pytest.approx(1.0, abs=0.05)
 
 
 def test_fast_mode_runs_faster_than_real_time():
@@ -264,7 +266,7 @@ def test_a_reset_in_realtime_mode_keeps_the_pace():
         c.submit(C.Reset())
         time.sleep(0.3)
         s0, w0 = c.snapshot(), time.perf_counter()
-        time.sleep(0.5)
+        time.sleep(1.5)
         s1, w1 = c.snapshot(), time.perf_counter()
     finally:
         c.stop()
