@@ -29,17 +29,22 @@ def test_run_skill_rejects_bad_input():
         run_skill("levering", {"B": 1.0})
 
 
-@pytest.mark.parametrize("skill, keys", [("insertion", ("bt_node", "contact_state", "zscore")),
-                                         ("levering", ("bt_node", "rho_imp", "rho_c", "rho_frc")),
-                                         ("wiping", ("bt_node", "rho_align", "rho_frc", "tank_imp", "tank_frc"))])
-def test_live_info_each_tick(skill, keys):
+def _run_ticks(skill: str, n: int):
+    """A skill with its default parameters, n ticks into its run: (params, program, last info)."""
     spec = SKILLS[skill]
     params = spec.params_model()
     sim = Simulator(SceneConfig.for_task(spec.scene_for(params)), SimOptions(camera=CameraConfig(rate_hz=0)))
     prog = spec.make_program(params)
     sim.set_program(prog)
-    sim.run(50)
-    info = sim.last_info
+    sim.run(n)
+    return params, prog, sim.last_info
+
+
+@pytest.mark.parametrize("skill, keys", [("insertion", ("bt_node", "contact_state", "zscore")),
+                                         ("levering", ("bt_node", "rho_imp", "rho_c", "rho_frc")),
+                                         ("wiping", ("bt_node", "rho_align", "rho_frc", "tank_imp", "tank_frc"))])
+def test_live_info_each_tick(skill, keys):
+    _, _, info = _run_ticks(skill, 50)
     for k in keys:
         assert k in info, (k, info)
     assert info["bt_node"].endswith("Approach")
@@ -58,13 +63,7 @@ def test_cli_assignments_and_listing():
 def test_insertion_reports_its_target_and_goal_for_the_3d_view():
     from models.fixtures import hole_pose
 
-    spec = SKILLS["insertion"]
-    params = spec.params_model()
-    sim = Simulator(SceneConfig.for_task(spec.scene_for(params)), SimOptions(camera=CameraConfig(rate_hz=0)))
-    prog = spec.make_program(params)
-    sim.set_program(prog)
-    sim.run(300)
-    info = sim.last_info
+    params, prog, info = _run_ticks("insertion", 300)
     target = np.array([info["target_x"], info["target_y"], info["target_z"]])
     goal = np.array([info["goal_x"], info["goal_y"], info["goal_z"]])
     p_hole, R_hole = hole_pose(params.object)
