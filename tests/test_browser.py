@@ -111,11 +111,16 @@ def test_api_docs_render_offline(page, srv):
     page.get_by_text("/api/skills/{name}/runs").first.wait_for(timeout=20_000)
 
 
-def test_skill_started_from_its_form_shows_its_outcome(page, srv):
+def _run_test_hold(page, srv, duration: str) -> None:
+    """Start the test skill from its dashboard form."""
     open_dashboard(page, srv)
     page.select_option("#skill-select", "test_hold")
-    page.fill("#skill-form input[name=duration]", "0.3")
+    page.fill("#skill-form input[name=duration]", duration)
     page.click("#run-btn")
+
+
+def test_skill_started_from_its_form_shows_its_outcome(page, srv):
+    _run_test_hold(page, srv, "0.3")
     page.wait_for_function("document.getElementById('skill-msg').textContent.includes('succeeded')", timeout=20_000)
     msg = page.inner_text("#skill-msg")
     assert msg.startswith("run ") and "succeeded in 0.3" in msg
@@ -127,10 +132,7 @@ def test_skill_started_from_its_form_shows_its_outcome(page, srv):
 
 
 def test_abort_from_the_dashboard(page, srv):
-    open_dashboard(page, srv)
-    page.select_option("#skill-select", "test_hold")
-    page.fill("#skill-form input[name=duration]", "20")
-    page.click("#run-btn")
+    _run_test_hold(page, srv, "20")
     page.wait_for_function("!document.getElementById('abort-btn').disabled", timeout=10_000)
     page.click("#abort-btn")
     page.wait_for_function("document.getElementById('skill-msg').textContent.includes('aborted')", timeout=20_000)

@@ -30,6 +30,11 @@ def _finite_vector(name: str, v, n: int, bound: float) -> np.ndarray:
     return a
 
 
+def _check_duration(duration: float, longest: float = 10.0) -> None:
+    if not (np.isfinite(duration) and 0.0 < duration <= longest):
+        raise CommandError(f"duration must be within (0, {longest:g}] s, got {duration}")
+
+
 @dataclass
 class StartProgram:
     """Run ``program`` (see core.control.base.Program); refused while a fault is set.
@@ -97,8 +102,7 @@ class JointTorque:
 
     def validate(self) -> None:
         self.tau = _finite_vector("tau", self.tau, 7, 87.0)
-        if not (np.isfinite(self.duration) and 0.0 < self.duration <= 10.0):
-            raise CommandError(f"duration must be within (0, 10] s, got {self.duration}")
+        _check_duration(self.duration)
 
 
 @dataclass
@@ -111,8 +115,7 @@ class Push:
 
     def validate(self) -> None:
         self.wrench = _finite_vector("wrench", self.wrench, 6, 1e6)
-        if not (np.isfinite(self.duration) and 0.0 < self.duration <= 10.0):
-            raise CommandError(f"duration must be within (0, 10] s, got {self.duration}")
+        _check_duration(self.duration)
 
 
 @dataclass
