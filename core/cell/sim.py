@@ -231,23 +231,15 @@ class Simulator:
             info = self.program.info()
         except NonFiniteCommand as e:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
-            self.program.start(obs)
-            self._started = True
-            try:
-                tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
-            except NonFiniteCommand:  # even holding is impossible: the state itself is broken
-                self.stop("non-finite simulator state (the hold command is not finite)", frozen=True)
-                return obs
-            info = {}
+            tau, info = self._hold_now(obs), {}
         except Exception as e:  # a buggy program fails its run; the loop and the robot go on
             name = getattr(self.program, "name", type(self.program).__name__)
             log.exception("program %s crashed", name)
             self.crash = f"program {name} crashed: {type(e).__name__}: {e}"
             self.hold()
-            self._started = True
-            self.program.start(obs)
-            tau = apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
-            info = {}
+            tau, info = self._hold_now(obs), {}
+        if tau is None:
+            return obs
         self.tau_cmd = tau
         t2 = _PERF()
         self._ctrl7[:] = tau
@@ -280,6 +272,17 @@ class Simulator:
         tm.bookkeeping += t5 - t4
         tm.ticks += 1
         return obs
+
+    def _hold_now(self, obs: Observation) -> np.ndarray | None:
+        """Start the hold program just installed and take its command for this tick; None when
+        even holding gives no finite command (the state itself is broken: freeze)."""
+        self._started = True
+        self.program.start(obs)
+        try:
+            return apply_limits(self.program.tick(obs), self.tau_cmd, self.dt)
+        except NonFiniteCommand:
+            self.stop("non-finite simulator state (the hold command is not finite)", frozen=True)
+            return None
 
     def _apply_pushes(self):
         d = self.data
