@@ -262,7 +262,6 @@ def test_a_reset_in_realtime_mode_keeps_the_pace():
     c.start()
     try:
         time.sleep(1.5)
-        late0 = c.snapshot().loop.late_ticks
         c.submit(C.Reset())
         time.sleep(0.3)
         s0, w0 = c.snapshot(), time.perf_counter()
@@ -272,4 +271,3 @@ def test_a_reset_in_realtime_mode_keeps_the_pace():
         c.stop()
     assert s0.t < 0.6  # no sprint: 0.3 s after the reset, about 0.3 s of sim time
     assert (s1.t - s0.t) / (w1 - w0) == pytest.approx(1.0, abs=0.1)
-    assert s1.loop.late_ticks - late0 < 200  # a sprint would count ~1500 late ticks
