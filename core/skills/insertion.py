@@ -26,7 +26,7 @@ from py_trees.common import Status
 from core.estimation.contact_state import ContactState, ContactStateEstimator
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
-from core.skills.insertion_params import DEPTH_GOAL, InsertionParams
+from core.skills.insertion_params import DEPTH_GOAL, H_ABOVE, TILT_SCALE, InsertionParams
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from models.fixtures import hole_pose
@@ -62,7 +62,7 @@ class Wiggle(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         c = self.ctx
-        c.F_ff_ee = wiggle_wrench_ee(c.params, c.t - c.t_contact)
+        c.F_ff_ee = wiggle_wrench_ee(c.wiggle_params, c.t - c.t_contact)
         c.insertion_command()
         return Status.SUCCESS if c.inserted() else Status.RUNNING
 
@@ -106,11 +106,15 @@ class InsertionSkill(SkillProgram):
         self.axis_in = R_hole[:, 2].copy()  # tool z points down the hole
         self.depth_goal = p.depth_goal if p.depth_goal is not None else DEPTH_GOAL[p.object]
         self.p_goal = self.p_hole + self.depth_goal * self.axis_in
-        self.approach_pose = (self.p_hole - p.h_above * self.axis_in, R_hole)
+        self.h_above = p.h_above if p.h_above is not None else H_ABOVE[p.object]
+        self.tilt_scale = p.tilt_scale if p.tilt_scale is not None else TILT_SCALE[p.object]
+        # eq. 3 with the object's tilt torques (insertion_params: TILT_SCALE), scaled once here
+        self.wiggle_params = p.model_copy(update={"a_rx": self.tilt_scale * p.a_rx,
+                                                  "a_ry": self.tilt_scale * p.a_ry})
+        self.approach_pose = (self.p_hole - self.h_above * self.axis_in, R_hole)
         self.K_approach = np.array([p.K_approach] * 3 + [p.K_r_approach] * 3)
         self.K_insert = np.array([p.K_xyz] * 3 + [p.K_r] * 3)
         self.v_approach, self.v_contact, self.f_contact = p.v_approach, p.v_contact, p.f_contact
-        self.h_above = p.h_above
         self.eps_in = 1e-3  # m past the entry that counts as contact already made
         self.contact_max_depth = 0.01  # m below the entry without any contact: the hole is not there
         self.impedance = skill_impedance(self.K_approach)  # A.1 eq. 2, core.control's law
@@ -145,13 +149,17 @@ class InsertionSkill(SkillProgram):
 
     def insertion_command(self) -> None:
         """x_d on the hole axis; its depth descends at v_push (v_search while the peg still rests on
-        the board), at most e_push_max ahead of the TCP and never past the goal; at rest. Stiffness
+        the board), at most e_push_max ahead of the TCP; at rest. Not capped at the goal: a cap
+        there (it was goal + 2 mm) let the spring part K_xyz·(cap − depth) fade to ≈ 1.4 N at 39.3 mm,
+        and object B, jammed there, crept on at ≈ 6.5 N axial (measured: 38.6 → 39.6 mm in 3 s)
+        into its timeout; the lead alone bounds the push
+        to a_z + K_xyz·e_push_max, also when a peg bottoms out at the hole floor. Stiffness
         K_xyz, K_r (Table I, set in on_contact); F_ff = ``F_ff_ee`` (EE axes, the last wiggle)."""
         p = self.params
         d = self.depth()
         searching = self.estimator.state == ContactState.SEARCHING and d < self.eps_in  # on the board
         rate = p.v_search if searching else p.v_push
-        self.depth_d = min(self.depth_d + rate * 1e-3, d + p.e_push_max, self.depth_goal + 0.002)
+        self.depth_d = min(self.depth_d + rate * 1e-3, d + p.e_push_max)
         self.p_d = self.p_hole + self.depth_d * self.axis_in
         self.R_d = self.approach_pose[1]
         self.twist_d = None
@@ -210,7 +218,7 @@ class InsertionSkill(SkillProgram):
     def result(self) -> dict:
         r = super().result()
         r.update(object=self.params.object, method=self.params.method, depth=self.depth(),
-                 depth_goal=self.depth_goal,
+                 depth_goal=self.depth_goal, h_above=self.h_above, tilt_scale=self.tilt_scale,
                  events=[(t + 0.0, s.value) for t, s in self.estimator.events],
                  t_contact=self.t_contact)
         return r
