@@ -9,7 +9,7 @@ to force control in free space, with ρ_align = 0 and only damping, hit the surf
 and 360 N, measured). Wipe runs core.control's UFIC (A.2 Table I gains, tanks) with
 f_d = [0, 0, f_d, 0, 0, 0] (EE frame) and, in Wipe, x_d(t) = x_0 + R_0 [B sin ωt, B(cos ωt − 1) − v t, 0]
 (the EE-frame policy of A.2 §IV). Align processes flange-camera depth frames at ``camera_rate_hz``:
-PCA normal and curvature (eq. 14–16) go to the UFIC, whose contact alignment monitor (eq. 17–21)
+region growing from the contact point, then PCA normal and curvature (eq. 14–16), go to the UFIC, whose contact alignment monitor (eq. 17–21)
 shapes the stiffness and re-orients the tool (eq. 22–29).
 
 Evaluation (ground truth, not seen by the skill): motion error x/y = TCP − x_d in base axes,
@@ -19,6 +19,7 @@ z = TCP height − surface height under it; force error = measured − desired a
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 import py_trees
@@ -27,7 +28,8 @@ from py_trees.common import ParallelPolicy, Status
 from core.control.pose import CartesianTarget
 from core.control.ufic import UFIC, UFICParams
 from core.estimation.filters import BlackmanFilter
-from core.estimation.surface import estimate_surface
+from core.estimation.region_growing import RegionGrowingParams
+from core.estimation.surface import estimate_surface, estimate_surface_patch
 from core.observation import Observation
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
@@ -58,23 +60,41 @@ class Wipe(py_trees.behaviour.Behaviour):
 
 
 class Align(py_trees.behaviour.Behaviour):
-    """Feed the camera's surface estimate (eq. 14–16) to the UFIC at ``camera_rate_hz``; never ends."""
+    """Feed the camera's surface estimate (eq. 14–16) to the UFIC at ``camera_rate_hz``; never ends.
+
+    The segment is grown from the contact point — the TCP where it was when the frame was
+    taken (a frame is ≈ 10–110 ms old when processed; the TCP moves up to ≈ 8 cm/s), hence
+    the short history of TCP positions."""
+
+    HISTORY_S = 0.5  # > the camera's frame period (0.1 s) + its chunked ray casting
 
     def __init__(self, ctx, name: str = "Align"):
         super().__init__(name)
         self.ctx = ctx
         self.t_last = -1e9
         self.frame_t = -1.0
+        self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=int(self.HISTORY_S * 1000))
+        p = ctx.params
+        self.rg = RegionGrowingParams(radius=p.patch_radius)
+
+    def contact_at(self, t: float) -> np.ndarray:
+        """TCP (base frame) at the tick nearest to time t."""
+        return min(self._hist, key=lambda h: abs(h[0] - t))[1]
 
     def update(self) -> Status:
         c = self.ctx
+        self._hist.append((c.obs.t, c.obs.dyn.p_tcp.copy()))
         f = c.obs.depth
         if not c.params.use_camera or f is None or f.t == self.frame_t or \
                 c.t - self.t_last < 1.0 / c.params.camera_rate_hz:
             return Status.RUNNING
         self.frame_t, self.t_last = f.t, c.t
-        est = estimate_surface(f, radius=c.params.patch_radius)
+        if c.params.region_growing:
+            est = estimate_surface(f, contact_base=self.contact_at(f.t), params=self.rg)
+        else:  # the earlier fixed patch around the optical axis, for comparison
+            est = estimate_surface_patch(f, radius=c.params.patch_radius)
         if est is not None:
+            c.surface_log.append((f.t, *self.contact_at(f.t), *est.normal_base, est.n_points, est.curvature))
             c.last_surface = est
             c.ufic.set_surface(est.normal_base, est.theta, est.curvature)
             c.theta, c.l_s = est.theta, est.curvature
@@ -120,6 +140,7 @@ class WipingSkill(SkillProgram):
         self.theta = self.l_s = 0.0
         self.n_frames = 0
         self.last_surface = None  # the last SurfaceEstimate
+        self.surface_log = []  # per estimate: t, contact point (base), normal_base, n_points, l_s
         self.tree_failure = None
         self._err = []  # (ex, ey, ez, ef) per wiping tick
         self._lost = 0
@@ -207,4 +228,5 @@ class WipingSkill(SkillProgram):
             r["force_rmse_filtered"] = float(np.sqrt((e[:, 4] ** 2).mean()))
         r["contact_lost_fraction"] = self._lost / max(len(e), 1)
         r["camera_frames_used"] = self.n_frames
+        r["surface_log"] = [list(map(float, row)) for row in self.surface_log]
         return r
