@@ -6,7 +6,12 @@ The paper: one 20 s run of the policy f_d = [0, 0, 15, 0, 0, 0] N, x_d = [0.04 s
 15 N shaped by ρ_frc vs measured along EE z); S_t,i stays below 32 J, S_t,f stays at 2 J.
 
 Here: trial 0 is that run (surface at its nominal pose). With ``--trials N > 1`` the further
-trials move the surface by a uniform (dx, dy) in ±5 mm, unknown to the skill.
+trials move the surface by a uniform (dx, dy) in ±5 mm, unknown to the skill. One more nominal
+run uses the earlier fixed patch around the optical axis instead of region growing (A.2
+§III-B), to show what the segmentation changes.
+
+Surface estimates: every normal the skill used is compared with the true surface normal at the
+contact point (the TCP when the frame was taken).
 
 Error definitions (ground truth the skill does not see): x/y = TCP − x_d in base axes; z = TCP
 height − surface height under the TCP (the paper compares the trajectory with the surface model,
@@ -43,7 +48,28 @@ def _specs(n: int, out_dir: Path) -> list[TrialSpec]:
                        plot_path=str(out_dir / f"{NAME}_fig5.png"))]
     specs += [TrialSpec("wiping", {}, index=i + 1, label="offset", trace_every=1,
                         offsets={"wiping_surface": o}) for i, o in enumerate(offs)]
+    specs.append(TrialSpec("wiping", {"region_growing": False}, index=len(specs), label="fixed_patch", trace_every=1))
     return specs
+
+
+def surface_errors(r: dict) -> dict:
+    """Angle between each estimated normal and the true one at the contact point, deg; l_s."""
+    from models.fixtures import surface_normal
+    log = np.array(r.get("surface_log") or [], dtype=float).reshape(-1, 9)
+    off = tuple((r.get("offsets") or {}).get("wiping_surface", (0.0, 0.0)))
+    err = []
+    for row in log:
+        try:
+            n = -surface_normal(row[1], row[2], off)  # into the surface, as the estimate
+        except ValueError:  # contact point off the surface
+            continue
+        err.append(np.degrees(np.arccos(np.clip(row[4:7] @ n, -1.0, 1.0))))
+    if not err:
+        return {}
+    e = np.array(err)
+    return {"normal_err_deg_median": float(np.median(e)), "normal_err_deg_p95": float(np.percentile(e, 95)),
+            "normal_err_deg_max": float(e.max()), "l_s_max": float(log[:, 8].max()),
+            "l_s_median": float(np.median(log[:, 8])), "segment_points_median": float(np.median(log[:, 7]))}
 
 
 def metrics(r: dict) -> dict:
@@ -52,6 +78,7 @@ def metrics(r: dict) -> dict:
                                  "max_force_filtered", "energy", "offsets", "motion_mae", "motion_rmse",
                                  "force_mae", "force_rmse", "contact_lost_fraction", "camera_frames_used",
                                  "real_time_factor")}
+    out.update(surface_errors(r))
     tr = r.get("trace")
     if not tr:
         return out
@@ -176,7 +203,10 @@ def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: di
           f"| raw force 5th … 95th percentile; dominant frequency | {_rng(nom.get('raw_force_p5_p95_N'), '.1f')} N; "
           f"{fmt(nom.get('raw_force_peak_hz'), '.0f')} Hz | – |",
           f"| camera frames used | {nom.get('camera_frames_used')} (3 Hz) | 3 FPS |", ""]
-    more = rows[1:]
+    more = [m for m in rows[1:] if m["label"] == "offset"]
+    fixed = next((m for m in rows if m["label"] == "fixed_patch"), None)
+    if fixed is not None:
+        L += _segmentation_md(nom, fixed)
     if more:
         L += [f"Offset trials (surface moved by up to ±{OFFSET_HALF_RANGE * 1e3:g} mm, unknown to the skill):", "",
               "| # | offset dx, dy [mm] | outcome | wiped [s] | MAE x/y/z [mm] | force MAE shaped [N] | S_t,i range [J] |",
@@ -202,6 +232,53 @@ def _markdown(n: int, workers: int, rows: list[dict], timing: dict, settings: di
     L += settings_md(settings)
     L += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figs] + [""]
     return L
+
+
+def _segmentation_md(nom: dict, fixed: dict) -> list[str]:
+    def row(label, key, spec=".2f", unit=""):
+        return f"| {label} | {fmt(nom.get(key), spec)}{unit} | {fmt(fixed.get(key), spec)}{unit} |"
+
+    return ["### Surface segmentation: region growing vs the earlier fixed patch", "",
+            "The same nominal run with the depth image segmented by region growing from the contact point "
+            "(A.2 §III-B; core/estimation/region_growing.py) before the eq. 14–16 PCA, and with the earlier "
+            "fixed patch (all hits within 3 cm of the optical axis, which is 6 cm beside the tool). Normal "
+            "error: angle between each estimate the skill used and the true surface normal at the contact point.", "",
+            "| quantity | region growing (nominal) | fixed patch |", "|---|---|---|",
+            f"| outcome | {nom['outcome']} | {fixed['outcome']} |",
+            row("normal error, median", "normal_err_deg_median", unit="°"),
+            row("normal error, 95th percentile", "normal_err_deg_p95", unit="°"),
+            row("normal error, max", "normal_err_deg_max", unit="°"),
+            row("curvature l_s (eq. 16), median", "l_s_median", ".4f"),
+            row("curvature l_s, max", "l_s_max", ".4f"),
+            row("points in the segment, median", "segment_points_median", ".0f"),
+            f"| motion MAE x / y / z | {_v3(nom.get('motion_mae_mm'))} mm | {_v3(fixed.get('motion_mae_mm'))} mm |",
+            f"| motion RMSE x / y / z | {_v3(nom.get('motion_rmse_mm'))} mm | {_v3(fixed.get('motion_rmse_mm'))} mm |",
+            row("force MAE vs 15 N·ρ_frc, filtered", "force_mae_shaped_filtered_N", unit=" N"),
+            row("force RMSE vs 15 N·ρ_frc, filtered", "force_rmse_shaped_filtered_N", unit=" N"),
+            f"| wiping time with ρ_align < ρ_anchor (compliant, policy re-anchored) | "
+            f"{fmt(100 * nom['re_anchored_fraction'] if nom.get('re_anchored_fraction') is not None else None, '.0f')} % | "
+            f"{fmt(100 * fixed['re_anchored_fraction'] if fixed.get('re_anchored_fraction') is not None else None, '.0f')} % |",
+            ""] + _segmentation_notes(nom, fixed)
+
+
+def _segmentation_notes(nom: dict, fixed: dict) -> list[str]:
+    a, b = nom.get("normal_err_deg_max"), fixed.get("normal_err_deg_max")
+    if a is None or b is None:
+        return []
+    out = [f"- Worst normal error {a:.1f}° with region growing, {b:.1f}° with the fixed patch. The camera sits 6 cm "
+           "beside the tool along tool x, and the surface is curved only along y, so on most frames the two "
+           "look at equally oriented surface; they differ on the frames where the surface's x edge — and the "
+           "table 0–4 cm below it — is in view: the fixed patch then takes in table points, the grown segment "
+           "stops at the step (tests/test_skills_wiping.py checks it against the segmentation image)."]
+    la, lb = nom.get("l_s_max"), fixed.get("l_s_max")
+    if la is not None and lb is not None:
+        out.append(f"- The curvature l_s that enters the alignment monitor (γ l_s, eq. 17) peaks at {la:.4f} with "
+                   f"region growing and {lb:.4f} with the fixed patch (table points inflate λ₃).")
+    mae_a, mae_b = nom.get("motion_mae_mm"), fixed.get("motion_mae_mm")
+    if mae_a and mae_b:
+        d = max(abs(x - y) for x, y in zip(mae_a, mae_b))
+        out.append(f"- On the control figures: motion MAE differs by at most {d:.1f} mm per axis between the two runs.")
+    return out + [""]
 
 
 def _honest(nom: dict, settings: dict | None = None) -> list[str]:
