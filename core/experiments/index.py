@@ -18,7 +18,9 @@ reproduce the paper; `NAME.json` holds the numbers per trial, the PNGs are the f
 This index is rebuilt from the JSON files after every experiment.
 
 Object C's clearance is simulated at 0.05 mm instead of the paper's 0.025 mm (×2,
-models/parts.py, models/CONTACT.md §4); none of these reports uses object C.
+models/parts.py, models/CONTACT.md §4); only insertion-objects uses object C. insertion-objects
+is run with `.venv/bin/python -m core.experiments.insertion_objects` (not registered in
+core/experiments/__init__.py yet).
 """
 
 
@@ -33,6 +35,14 @@ def _bt(d: dict) -> tuple[str, str]:
             f"(McNemar p = {s['pairs']['mcnemar_p']:.2g}); time change on completed "
             f"{'–' if tc is None else f'{100 * tc:+.1f} %'}",
             "success 30 % vs 21 %; −8.9 % time")
+
+
+def _objects(d: dict) -> tuple[str, str]:
+    s = d["summary"]
+    nom = {t["label"].split(":")[0]: t for t in d["trials"] if t["label"].endswith(":nominal")}
+    return ("; ".join(f"{o}: nominal {nom[o]['outcome']} {fmt(nom[o]['t_exe'], '.1f')} s, "
+                      f"random {s[o]['succeeded']}/{s[o]['trials']}" for o in s),
+            "no per-object numbers (Fig. 5/6: transfer and fine-tuning)")
 
 
 def _wiping(d: dict) -> tuple[str, str]:
@@ -55,6 +65,7 @@ def _constrained(d: dict) -> tuple[str, str]:
 
 ROWS = [("bt-vs-fsm", "A.1 §III-A", "BT vs FSM, object A, 100 samples around Table I with a_rz = 0.5 N·m", _bt),
         ("bt-vs-fsm-table1", "A.1 §III-A", "the same, around Table I exactly", _bt),
+        ("insertion-objects", "A.1 §III-C", "objects A–D, nominal + 10 randomised trials each (a_rz = 0.5 N·m)", _objects),
         ("wiping", "A.2 §V", "20 s wiping over the curved surface", _wiping),
         ("levering", "A.3 §IV", "nominal + 20 randomised trials (offsets, parameters, pushes)", _constrained),
         ("unscrewing", "A.3 §IV", "nominal + 20 randomised trials (offsets, parameters, pushes)", _constrained)]
