@@ -33,6 +33,7 @@ GROUP_FIXTURE = 0
 R_DOWN = np.diag([1.0, -1.0, -1.0])
 _BOX = mujoco.mjtGeom.mjGEOM_BOX
 _CYL = mujoco.mjtGeom.mjGEOM_CYLINDER
+_ELL = mujoco.mjtGeom.mjGEOM_ELLIPSOID
 
 
 class FixtureRuntime:
@@ -352,6 +353,7 @@ SCREW_BLOCK_TOP = 0.030  # m, aluminium block the screw is threaded into
 SCREW_PITCH = 1.25e-3  # m per turn (M8 coarse)
 SCREW_TRAVEL = 0.025  # m, fully unscrewed
 SCREW_HEAD = (0.0065, 0.008)  # m, head radius and height (M8 socket head Ø13)
+SCREW_HEAD_DOME = 0.0005  # m, the head's top is a flat dome this high (see _screw)
 TRIGGER_FORCE = 10.0  # N axial push that starts the driver
 RELEASE_FORCE = 8.0  # N: below this it stops (hysteresis, as a clutch has; no chatter at 10 N)
 SCREW_AXIAL_ARMATURE = 2.0  # kg, see _screw
@@ -371,14 +373,26 @@ def _screw(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
     turn = screw.add_joint(name="screw_turn", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
     turn.armature = 1e-4  # kg·m²: the light screw's servo needs some inertia at 1 ms
     r, h = SCREW_HEAD
-    head = screw.add_geom(name="screw_head", type=_CYL, size=[r, h / 2, 0], pos=[0, 0, h / 2],
+    t = SCREW_HEAD_DOME
+    head = screw.add_geom(name="screw_head", type=_CYL, size=[r, (h - t) / 2, 0], pos=[0, 0, (h - t) / 2],
                           rgba=[0.25, 0.25, 0.28, 1], group=GROUP_FIXTURE, mass=0.008)
-    _material(head, contact.DEFAULT, contact.FIXTURE_FRICTION)
-    # A real bit turns with the screw; ours is welded to the tool, so the head spins under it.
-    # With friction that spin made the bit bounce (contact lost on 44 % of ticks at 20 N,
-    # measured); the head wins the contact (priority) and makes it frictionless (condim 1).
-    head.priority = 1
-    head.condim = 1
+    # The head's top face is a flat ellipsoid (semi-axes r, r, t) standing t proud of the
+    # cylinder. Bit face on a cylinder's flat face went through MuJoCo 4.0.1's multi-point
+    # convex collider, which now and then reported, for one step, a 5.8 mm penetration with a
+    # sideways normal (a ≈ 700 N kick): at the full 20 N push 5 of 21 unscrewing trials hit the
+    # 40 N force limit that way (measured; disabling multiccd also cured it), none with this
+    # smooth top, which meets the bit at one point. With the bit's axis within its 2.5 mm radius
+    # of the screw axis the apex is under the bit face and the normal is exactly axial; further
+    # out the dome's slope (< 0.1 up to 5 mm off-axis) pushes the bit gently outwards.
+    top = screw.add_geom(name="screw_head_top", type=_ELL, size=[r, r, t], pos=[0, 0, h - t],
+                         rgba=[0.25, 0.25, 0.28, 1], group=GROUP_FIXTURE, mass=0.0)
+    for g in (head, top):
+        _material(g, contact.DEFAULT, contact.FIXTURE_FRICTION)
+        # A real bit turns with the screw; ours is welded to the tool, so the head spins under
+        # it. With friction that spin made the bit bounce (contact lost on 44 % of ticks at
+        # 20 N, measured); the head wins the contact (priority) and makes it frictionless.
+        g.priority = 1
+        g.condim = 1
     # a stripe across the head top, so the turning is visible (no collisions; it stands
     # 0.1 mm proud, which the depth camera may see)
     screw.add_geom(name="screw_mark", type=_BOX, size=[r * 0.9, 0.0008, 0.0003], pos=[0, 0, h - 0.0002],
@@ -408,7 +422,7 @@ class _ScrewRuntime(FixtureRuntime):
         self._turn = int(m.joint("screw_turn").qposadr[0])
         self._act = m.actuator("screw_driver").id
         self._lift = m.actuator("screw_thread").id
-        self._head = m.geom("screw_head").id
+        self._head = (m.geom("screw_head").id, m.geom("screw_head_top").id)
         bit = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "driver_bit")
         self._bit = bit  # -1 when the scene has no screwdriver: then it never triggers
         self._dt = float(m.opt.timestep)
@@ -423,8 +437,8 @@ class _ScrewRuntime(FixtureRuntime):
         if self._bit < 0 or d.ncon == 0:
             return 0.0
         g = d.contact.geom[: d.ncon]
-        hits = np.nonzero(((g[:, 0] == self._bit) & (g[:, 1] == self._head))
-                          | ((g[:, 0] == self._head) & (g[:, 1] == self._bit)))[0]
+        head = np.isin(g, self._head)
+        hits = np.nonzero(((g[:, 0] == self._bit) & head[:, 1]) | (head[:, 0] & (g[:, 1] == self._bit)))[0]
         total = 0.0
         for i in hits:
             mujoco.mj_contactForce(self._m, d, int(i), self._f6)

@@ -5,6 +5,17 @@ skills' Cartesian impedance, then the task primitive on core.control's constrain
 The task primitive writes ``ctx.x_free`` (5,) — x_d^t on the free axes [x, y, rx, ry, rz] of the
 contact frame (m, rad) — and ``ctx.f_d`` (N along EE z, robot on environment). The contact frame
 is the TCP pose when Contact ended (base frame).
+
+Handover at contact: A.3 starts ρ_imp at 0 (eq. 17) because its controller runs from the start,
+in free space, before the tool reaches the work ("the robot should start with force control to
+establish contact", §III-A), so ρ_imp has grown by the time of contact. Here Approach and Contact
+run on the skills' impedance at K_approach, and the constraint-based UFIC takes over only at
+contact. Starting it at ρ_imp = 0 would drop the stiffness from 1500 N/m to 0 in one tick and
+hold back the force as well, since ρ_frc = ρ_imp ρ_c (eq. 23): ρ̇_imp = β ρ_imp + ρ_min (eq. 18)
+takes ln(1/ρ_min) ≈ 7 s to reach 1 (the peak levering force was 7.6 N of the 12 N asked, reached
+only after 6.7 s). So ρ_imp starts at the stiffness the robot already has, K_approach,t / K_max,t
+(= 1 with A.3's 1500 N/m): no jump in stiffness, and f_d acts from the first contact as in A.3
+Fig. 5/7. The shaping itself is untouched: β < 0 (eq. 15) still lowers ρ_imp from there.
 """
 
 from __future__ import annotations
@@ -48,13 +59,12 @@ class ConstrainedSkill(SkillProgram):
         self.contact_max_depth = p.contact_max_depth
         self.impedance = skill_impedance(self.K_approach)  # Approach and Contact (A.1 eq. 2)
         self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), R0.copy(), None  # its reference
-        self.cufic = ConstrainedUFIC(ConstrainedUFICParams(
-            constrained_axis=3, K_max_trans=p.K_max_trans, K_max_rot=p.K_max_rot, S_t=p.S_t,
-            S_min=p.S_min, delta_c=p.delta_c))
+        self.cufic = self._new_cufic()
         self._cufic_on = False
         self.p_contact = p0.copy()
         self.R_contact = R0.copy()
-        self.t_contact: float | None = None
+        self.t_contact: float | None = None  # s since start, first contact
+        self.t_engaged: float | None = None  # s since start, latest (re-)contact
         self.x_free = np.zeros(5)
         self.f_d = 0.0
         self.f_meas = 0.0
@@ -64,17 +74,45 @@ class ConstrainedSkill(SkillProgram):
         super().__init__(root, p.t_max, p.force_limit, record=record)
         self.name = name
 
+    def rho_imp_handover(self) -> float:
+        """ρ_imp(0) of the constraint-based UFIC when it takes over from Contact: the stiffness the
+        robot already has, K_approach,t / K_max,t, in [0, 1] (module doc)."""
+        k_max = self.params.K_max_trans
+        return 1.0 if k_max <= 0.0 else min(max(float(self.K_approach[0]) / k_max, 0.0), 1.0)
+
+    def _new_cufic(self) -> ConstrainedUFIC:
+        """A fresh constraint-based UFIC (A.3 eq. 1–24) for one contact, ρ_imp(0) from the handover."""
+        p = self.params
+        return ConstrainedUFIC(ConstrainedUFICParams(
+            constrained_axis=3, K_max_trans=p.K_max_trans, K_max_rot=p.K_max_rot, S_t=p.S_t,
+            S_min=p.S_min, delta_c=p.delta_c, rho_imp_0=self.rho_imp_handover()))
+
     # ---- for the Contact primitive ------------------------------------------------------------
     def depth(self) -> float:
         """TCP travel past the start point along the tool axis, m."""
         return float((self.obs.dyn.p_tcp - self.p_start) @ self.axis_in)
 
     def on_contact(self) -> None:
+        """Contact ended: hand over to a fresh constraint-based UFIC in the contact frame. Called
+        again after a re-seat (unscrewing); ``t_contact`` stays the first contact's time."""
         self.p_contact = self.obs.dyn.p_tcp.copy()
         self.R_contact = self.obs.dyn.R_tcp.copy()
-        self.t_contact = self.t
+        if self.t_contact is None:
+            self.t_contact = self.t
+        self.t_engaged = self.t
+        self.cufic = self._new_cufic()
         self.cufic.start(self.obs)
         self._cufic_on = True
+
+    def release(self) -> None:
+        """Stop the force control and hold the TCP where it is on the skills' impedance at
+        K_approach (no push along z); the next Contact hands over to the UFIC again."""
+        d = self.obs.dyn
+        self._cufic_on = False
+        self.f_d = 0.0
+        self.impedance.set_stiffness(self.K_approach)
+        self.impedance.start(self.obs)  # its task-space terms are stale after the UFIC's turn
+        self.p_d, self.R_d, self.twist_d = d.p_tcp.copy(), self.R_contact.copy(), None
 
     # ---- SkillProgram hooks -------------------------------------------------------------------
     def before_tree(self, obs: Observation) -> None:
