@@ -36,3 +36,84 @@ def test_too_weak_a_push_never_starts_the_driver():
     prog, r = simulate("unscrewing", {"f_d": 8.0, "t_max": 12.0})
     assert r["outcome"] == "failed" and r["failure_reason"] == "timeout"
     assert r["screw_rise"] < 1e-3
+
+
+# ---- levering force profile (A.3 Fig. 5 top / Fig. 7) -------------------------------------------
+
+def test_levering_force_reaches_f_d_early():
+    """The force along EE z follows f_d = 12 N from the first contact, as in A.3 Fig. 5/7, instead of
+    creeping up with ρ_imp from 0 (it used to peak at 7.6 N, 6.7 s after contact). Measured on the
+    nominal run: peak of the eq. 6-filtered force 11.0 N, 0.14 s after contact, ρ_frc ≥ 0.96 while
+    the lid moves. Band: ≥ 0.8 f_d (the latch gives at ≈ 7.4 N, so a force stuck at the latch level
+    or a slow ramp fails) and ≤ 1.3 f_d (A.3's first-contact peak is ≈ 15 N = 1.25 f_d), reached
+    within 0.5 s of contact."""
+    from core.estimation.filters import blackman_smooth
+
+    prog, r = simulate("levering", {}, record=True)
+    assert r["outcome"] == "succeeded", r
+    a = prog.trace.array()
+    c = prog.trace.columns
+    on = a[:, c.index("f_d")] > 0
+    t = a[on, c.index("t")] - a[on, c.index("t")][0]
+    f = blackman_smooth(a[:, c.index("f_meas")])[on]
+    f_d = r["params"]["f_d"]
+    early = t <= 0.5
+    assert 0.8 * f_d <= f[early].max() <= 1.3 * f_d, (f[early].max(), f_d)
+    assert a[on, c.index("rho_frc")][t >= 0.05].min() > 0.9  # the force controller is on from contact
+
+
+# ---- unscrewing: the bit knocked off the head --------------------------------------------------
+
+def _pushed_unscrewing(params: dict, push=(15.0, 0.0), duration=0.3, delay=1.0):
+    """Unscrewing on the nominal screw with a side push on the tool ``delay`` s after contact.
+    Records, per running tick, the fixture's ground-truth push on the head (N, for judging the
+    skill's own detection only) and the live info's contact_state strings."""
+    import numpy as np
+
+    pushed, truth, states = [], [], set()
+
+    def on_tick(sim, prog):
+        if prog.t_contact is None or prog.status() != "running":
+            return
+        if not pushed and prog.t >= prog.t_contact + delay:
+            pushed.append(prog.t)
+            sim.push("tool", np.array([push[0], push[1], 0.0, 0.0, 0.0, 0.0]), duration)
+        truth.append((prog.t, sim.fixture_state()["screw_push"]))
+        states.add(prog.info()["contact_state"])
+
+    prog, r = simulate("unscrewing", params, on_tick=on_tick)
+    states.add(prog.info()["contact_state"])  # as the skill ended
+    return r, np.array(truth), states, pushed[0]
+
+
+def test_unscrewing_reseats_a_bit_knocked_off_the_head():
+    """A 15 N, 0.3 s side push slides the bit off the (frictionless) head. The skill must see it
+    within a few ms of the head losing the push (fixture ground truth, used here only to judge),
+    re-seat the bit and still get the screw out; the live info and the result say so."""
+    r, truth, states, t_push = _pushed_unscrewing({})
+    after = truth[truth[:, 0] > t_push]
+    lost = after[after[:, 1] < 1.0]
+    assert len(lost), "the push must knock the bit off the head, or this test proves nothing"
+    assert r["outcome"] == "succeeded", r
+    assert r["screw_rise"] >= 0.0249
+    assert r["disengagements"] == 1 and r["reengagements"] == 1
+    assert abs(r["t_disengaged"][0] - lost[0, 0]) < 0.02  # s: seen as the head loses the bit
+    assert any("re-seat 1 of 3" in s for s in states) and "bit on the head (re-seated 1×)" in states
+
+
+def test_unscrewing_without_reseats_fails_with_bit_disengaged():
+    """With no re-seat allowed the same push ends the skill at once with the specific reason, not
+    after the 30 s timeout pushing on the block beside the head."""
+    r, _, states, t_push = _pushed_unscrewing({"max_reengagements": 0})
+    assert r["outcome"] == "failed" and r["failure_reason"] == "bit_disengaged", r
+    assert r["t_exe"] < t_push + 1.0
+    assert r["disengagements"] == 1 and r["reengagements"] == 0
+    assert "bit off the head: no re-seat left" in states
+
+
+def test_unscrewing_nominal_never_sees_the_bit_lost():
+    prog, r = simulate("unscrewing", {})
+    assert r["outcome"] == "succeeded", r
+    assert r["disengagements"] == 0 and r["reengagements"] == 0
+    with pytest.raises(SkillInputError, match="max_reengagements"):
+        parse_params("unscrewing", {"max_reengagements": 11})

@@ -28,7 +28,7 @@ from core.experiments.trial import TrialSpec
 
 PAPER_TRIALS = 20  # the brief's count; the paper reports single executions
 OFFSET_HALF_RANGE = 0.003  # m, fixture offset uniform in ±3 mm (x and y)
-PUSH = (1.0, 10.0, 0.3)  # s after contact, N lateral (random direction), s long
+PUSH = (10.0, 0.3)  # N lateral (random direction), s long; when: Task.push_delay
 TRACE_EVERY = 2  # ticks between kept trace rows (2 ms)
 
 
@@ -43,6 +43,9 @@ class Task:
     progress_unit: tuple[str, float]  # (unit, scale) for the report
     goal: str
     paper: list[tuple[str, str]]  # (quantity, what the paper reports)
+    #: s after contact the push starts: inside the task phase (the lid opens ≈ 0.15 s after
+    #: contact, the screw takes ≈ 2 s to come out)
+    push_delay: float = 1.0
 
 
 LEVERING = Task(
@@ -52,7 +55,7 @@ LEVERING = Task(
      ("EE angular-velocity norm", "≈ 0 rad/s during the task (Fig. 6 top)"),
      ("task phase plot", "continuous: ≈ 15 N at first contact (+60/−20 mm/s), 12 N moving with the lid at "
       "≈ 40 mm/s, ≈ 7 N at 0 mm/s once fully open (Fig. 5 top)"),
-     ("commanded force", "ρ_frc drops to ≈ 0.6: 12 N → ≈ 7.2 N (Fig. 7)")])
+     ("commanded force", "ρ_frc drops to ≈ 0.6: 12 N → ≈ 7.2 N (Fig. 7)")], push_delay=0.03)
 UNSCREWING = Task(
     "unscrewing", "screw", 20240602, {"f_d": 0.1, "S_t": 0.1, "delta_c": 0.1}, "screw_rise", ("mm", 1e3),
     "screw rise ≥ 24.9 mm (unscrewing_params.rise_goal; the thread ends at 25 mm)",
@@ -78,7 +81,7 @@ def _specs(task: Task, n: int, out_dir: Path) -> list[TrialSpec]:
         push = None
         if i % 2 == 1:
             a = float(angles[i])
-            push = (PUSH[0], PUSH[1] * math.cos(a), PUSH[1] * math.sin(a), 0.0, PUSH[2])
+            push = (task.push_delay, PUSH[0] * math.cos(a), PUSH[0] * math.sin(a), 0.0, PUSH[1])
         specs.append(TrialSpec(task.name, samples[i], index=i + 1, label="random",
                                offsets={task.fixture: offsets[i]}, trace_every=TRACE_EVERY, smooth=smooth,
                                push=push))
@@ -99,7 +102,8 @@ def trial_metrics(r: dict) -> dict:
     forces and velocities along the tool axis."""
     out = {k: r.get(k) for k in ("index", "label", "outcome", "failure_reason", "t_exe", "t_contact",
                                  "max_force", "max_force_filtered", "energy", "progress", "offsets",
-                                 "push", "t_push", "real_time_factor", "lid_angle", "screw_rise", "f_jump_max", "f_jumps_over_20N")
+                                 "push", "t_push", "real_time_factor", "lid_angle", "screw_rise", "f_jump_max", "f_jumps_over_20N",
+                                 "reengagements", "disengagements", "t_disengaged")
            if k in r}
     out["fixture_state_end"] = r.get("fixture_state")
     out["params"] = {k: r["params"][k] for k in ("f_d", "B", "omega", "S_t", "delta_c") if k in r["params"]}
@@ -119,12 +123,17 @@ def trial_metrics(r: dict) -> dict:
         f = a[:, c.index("f_meas")]
         vz = a[:, c.index("v_axis")]
         out["f_axis_filtered_max"], out["f_axis_filtered_mean"] = float(f.max()), float(f.mean())
+        t_on = a[:, c.index("t")]
+        out["f_axis_peak_after_contact"] = float(t_on[int(f.argmax())] - t_on[0])  # s
+        moving = vz > 0.02  # moving into the work faster than 20 mm/s (the lid giving way)
+        out["f_axis_moving_mean"] = float(f[moving].mean()) if moving.any() else None
         out["v_axis_filtered_min"], out["v_axis_filtered_max"] = float(vz.min()), float(vz.max())
         out["rho_frc_min"] = float(a[:, c.index("rho_frc")].min())
         out["rho_frc_max"] = float(a[:, c.index("rho_frc")].max())
         out["rho_frc_first_second_max"] = float(a[a[:, c.index("t")] < a[0, c.index("t")] + 1.0, c.index("rho_frc")].max())
         out["rho_imp_min"] = float(a[:, c.index("rho_imp")].min())
         out["f_axis_filtered_end"] = float(f[-1])
+        out["rho_frc_end"] = float(a[-1, c.index("rho_frc")])
         if r.get("t_push") is not None:  # the shaping when the push began (t is simulation time)
             full = np.array(tr["rows"], dtype=float)
             k = int(np.searchsorted(full[:, c.index("t")], r["t0"] + r["t_push"]))
@@ -233,7 +242,13 @@ def _summary(rows: list[dict]) -> dict:
     pushed = [m for m in rnd if m.get("push")]
     s = {"trials": len(rnd), "succeeded": len(ok), "success_rate": len(ok) / max(len(rnd), 1),
          "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": reasons,
-         "pushed_trials": len(pushed), "pushed_succeeded": sum(m["outcome"] == "succeeded" for m in pushed)}
+         "pushed_trials": len(pushed), "pushed_succeeded": sum(m["outcome"] == "succeeded" for m in pushed),
+         "unpushed_trials": len(rnd) - len(pushed),
+         "unpushed_succeeded": sum(m["outcome"] == "succeeded" for m in rnd if not m.get("push"))}
+    if any("reengagements" in m for m in rows):
+        s["reengagements_total"] = sum(m.get("reengagements") or 0 for m in rnd)
+        s["disengagements_total"] = sum(m.get("disengagements") or 0 for m in rnd)
+        s["trials_with_reengagement"] = [m["index"] for m in rnd if (m.get("reengagements") or 0) > 0]
     for k in ("t_exe", "task_time", "w_norm_mean", "w_norm_max", "w_norm_p95", "v_lin_norm_max",
               "f_axis_filtered_max", "max_force_filtered", "v_axis_filtered_min", "v_axis_filtered_max",
               "rho_frc_min", "rho_frc_max", "progress"):
@@ -255,13 +270,21 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     why = f" ({nom['failure_reason']})" if nom.get("failure_reason") else ""
     L.append(f"| success: {task.goal} | {nom['outcome']}{why} | {s['succeeded']}/{s['trials']} = "
              f"{100 * s['success_rate']:.0f} % (95 % CI {100 * lo:.0f}–{100 * hi:.0f} %); with a push "
-             f"{s['pushed_succeeded']}/{s['pushed_trials']}; failures {s['failure_reasons'] or '–'} | {paper['success']} |")
+             f"{s['pushed_succeeded']}/{s['pushed_trials']}, without {s['unpushed_succeeded']}/{s['unpushed_trials']}; "
+             f"failures {s['failure_reasons'] or '–'} | {paper['success']} |")
+    if "reengagements_total" in s:
+        L.append(f"| bit knocked off the head: losses detected / re-seats | {nom.get('disengagements', '–')} / "
+                 f"{nom.get('reengagements', '–')} | {s['disengagements_total']} / {s['reengagements_total']} "
+                 f"(trials {', '.join(map(str, s['trials_with_reengagement'])) or '–'}) | not reported (one undisturbed run) |")
     L.append(f"| EE angular-velocity norm in the task, mean / 95th pct / max | "
              f"{fmt(nom.get('w_norm_mean'), '.4f')} / {fmt(nom.get('w_norm_p95'), '.4f')} / "
              f"{fmt(nom.get('w_norm_max'), '.4f')} rad/s | mean over trials {fmt(s['w_norm_mean']['mean'], '.4f')}, "
              f"worst trial's max {fmt(s['w_norm_max']['max'], '.3f')} rad/s | {paper['EE angular-velocity norm']} |")
-    L.append(f"| force along EE z in the task, filtered: max / mean | {fmt(nom.get('f_axis_filtered_max'), '.1f')} / "
-             f"{fmt(nom.get('f_axis_filtered_mean'), '.1f')} N | max over trials {fmt(s['f_axis_filtered_max']['max'], '.1f')} N"
+    L.append(f"| force along EE z in the task, filtered: max (s after contact) / mean / mean while moving in > 20 mm/s | "
+             f"{fmt(nom.get('f_axis_filtered_max'), '.1f')} ({fmt(nom.get('f_axis_peak_after_contact'), '.2f')} s) / "
+             f"{fmt(nom.get('f_axis_filtered_mean'), '.1f')} / {fmt(nom.get('f_axis_moving_mean'), '.1f')} N | "
+             f"max over trials {fmt(s['f_axis_filtered_max']['max'], '.1f')} N, trial maxima "
+             f"{fmt(s['f_axis_filtered_max']['min'], '.1f')} … {fmt(s['f_axis_filtered_max']['max'], '.1f')} N"
              f" | {paper['task phase plot']} |")
     L.append(f"| velocity along EE z in the task, filtered: min / max | {fmt(1e3 * nom['v_axis_filtered_min'] if nom.get('v_axis_filtered_min') is not None else None, '.0f')} / "
              f"{fmt(1e3 * nom['v_axis_filtered_max'] if nom.get('v_axis_filtered_max') is not None else None, '.0f')} mm/s | "
@@ -274,9 +297,11 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
              f"– | – |")
     L.append(f"| execution time (incl. approach) | {fmt(nom.get('t_exe'))} s | mean {fmt(s['t_exe']['mean'])} s "
              f"(task phase {fmt(s['task_time']['mean'])} s) | not reported |")
-    L += ["", "Per trial (0: nominal; odd trials pushed):", "",
-          "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | time ‖ω‖ > 0.05 rad/s [ms] | peak filtered force [N] |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    reseats = task.name == "unscrewing"
+    L += ["", "Per trial (0: nominal; trials 2, 4, … pushed):", "",
+          "| # | offset dx, dy [mm] | params | push | outcome | t_exe [s] | ‖ω‖ max [rad/s] | time ‖ω‖ > 0.05 rad/s [ms] | peak filtered force [N] |"
+          + (" bit losses / re-seats |" if reseats else ""),
+          "|---|---|---|---|---|---|---|---|---|" + ("---|" if reseats else "")]
     for m in rows:
         off = next(iter(m.get("offsets", {}).values()), (0.0, 0.0)) if m.get("offsets") else (0.0, 0.0)
         pr = ", ".join(f"{k} {v:.3g}" for k, v in m["params"].items())
@@ -285,15 +310,17 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
         L.append(f"| {m['index']}{' (nominal)' if m['label'] == 'nominal' else ''} | {1e3 * off[0]:+.1f}, {1e3 * off[1]:+.1f} | "
                  f"{pr} | {push} | {m['outcome']}{why} | {fmt(m.get('t_exe'))} | {fmt(m.get('w_norm_max'), '.3f')} | "
                  f"{fmt(m.get('w_above_0_05_ms'), '.0f')} | "
-                 f"{fmt(m.get('max_force_filtered'), '.1f')} |")
+                 f"{fmt(m.get('max_force_filtered'), '.1f')} |"
+                 + (f" {m.get('disengagements', '–')} / {m.get('reengagements', '–')} |" if reseats else ""))
     L += ["", "## What this says, honestly", ""]
     L += _honest(task, nom, s, rows)
     L += ["", "## Settings", "",
           f"Randomisation (seed {task.seed}): fixture `{task.fixture}` moved by (dx, dy) uniform in "
           f"±{OFFSET_HALF_RANGE * 1e3:g} mm (the skill aims at the nominal pose); "
           + ", ".join(f"{k} ~ N(paper value, ({v:g}·value)²)" for k, v in task.rel_sigma.items())
-          + f", clipped to the parameter bounds; on every second trial a {PUSH[1]:g} N push on the tool in a "
-          f"random horizontal direction for {PUSH[2]:g} s, {PUSH[0]:g} s after contact. Other parameters: "
+          + f", clipped to the parameter bounds; on every second trial (2, 4, …) a {PUSH[0]:g} N push on the tool in a "
+          f"random horizontal direction for {PUSH[1]:g} s, {task.push_delay:g} s after contact (inside the task "
+          "phase; the trial ends with the skill, so a push may be cut short). Other parameters: "
           f"core/skills/{task.name}_params.py defaults (A.3: K_max,t = 1500 N/m, K_max,r = 200 N·m/rad). "
           f"Figures from the trace kept every {TRACE_EVERY} ms; forces and velocities filtered with A.1 "
           "eq. 6 (Blackman, N = 50). No insertion clearance is involved in this task.", ""]
@@ -331,9 +358,11 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
             out.append(f"- {len(jumpy)}/{len(rows)} runs show one-tick jumps of the measured force along z by more than 20 N "
                        f"(largest {max(m['f_jump_max'] for m in jumpy):.0f} N in 1 ms): contact impulses; an inspected ‖ω‖ peak of an "
                        "unpushed trial came from one."
-                       + (" One inspected case (trial 5, seed 20240602, ≈ 1.4 s after contact, ‖ω‖ 0.56 rad/s) was MuJoCo's collider "
-                          "reporting a 5.8 mm bit–head penetration for a single step at a light face-to-face touch of "
-                          "the two cylinders (driver_bit, screw_head)." if task.name == "unscrewing" else ""))
+                       + (" Before the screw head got its domed top (models/fixtures.py, _screw), MuJoCo's multi-point "
+                          "collider reported for single steps a 5.8 mm bit–head penetration with a sideways normal at "
+                          "the flat face-to-face touch of the two cylinders (driver_bit, screw_head; trial 5, seed "
+                          "20240602, inspected); at the full 20 N push that tripped the 40 N force limit in 5 of 21 runs."
+                          if task.name == "unscrewing" else ""))
     out.append(f"- Over {s['trials']} randomised trials {s['succeeded']} succeeded"
                + (f"; failures: {s['failure_reasons']}." if s['failure_reasons'] else "."))
     pushed = [m for m in rows if m.get("push")]
@@ -343,9 +372,13 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
         unpushed = [m for m in rows if m["label"] == "random" and not m.get("push")]
         ok_u = sum(m["outcome"] == "succeeded" for m in unpushed)
         out.append(f"- Pushes: {ok}/{len(pushed)} pushed trials succeeded, {ok_u}/{len(unpushed)} unpushed ones. "
-                   + (f"When the push began, ρ_imp was {min(rho):.3g} … {max(rho):.3g} (the stiffness shaping "
-                      "of the constraint-based UFIC had not yet ramped up after contact), so the tool was "
-                      "nearly compliant sideways." if rho else ""))
+                   + (f"When the push began, ρ_imp was {min(rho):.3g} … {max(rho):.3g}"
+                      + (" (the stiffness shaping of the constraint-based UFIC had not yet ramped up after contact), "
+                         "so the tool was nearly compliant sideways." if max(rho) < 0.2 else
+                         " (the UFIC takes over at the stiffness the approach had, core/skills/constrained.py)."
+                         ) if rho else "")
+                   + ("" if len(rho) == len(pushed) else
+                      f" {len(pushed) - len(rho)} pushed trial(s) ended before the push began."))
         if task.name == "unscrewing":
             stuck = [m for m in pushed if m["outcome"] != "succeeded"
                      and (m.get("screw_rise") or 0.0) < 1e-3 and (m.get("f_axis_filtered_end") or 0.0) > 5.0
@@ -353,10 +386,27 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
             if stuck:
                 out.append(f"- In {len(stuck)} of the failed pushed trials the bit ended off the 13 mm screw head, "
                            "still pushing along z on the block beside it (the head felt < 1 N, the driver never "
-                           "triggered, the screw did not move) until the timeout: the skill has no check that the "
-                           "force it feels is on the screw. The simulated head is frictionless and flat (no socket "
-                           "to hold the bit), which makes it easier to knock off than a real bit in a socket.")
+                           "triggered, the screw did not move): the skill's bit-engagement check missed it.")
+    if task.name == "unscrewing" and "reengagements_total" in s:
+        lost = [m for m in rows if (m.get("disengagements") or 0) > 0]
+        gave_up = [m for m in rows if m.get("failure_reason") == "bit_disengaged"]
+        out.append(f"- Bit engagement (core/skills/unscrewing.py): the skill found the bit off the head "
+                   f"{sum(m['disengagements'] for m in lost)} time(s) in {len(lost)} run(s) "
+                   f"({', '.join(str(m['index']) for m in lost) or '–'}; "
+                   f"{sum(bool(m.get('push')) for m in lost)} of them pushed), from F/T and kinematics only (TCP "
+                   "advancing past where the head held it, or the push lost with the TCP > 4 mm off the screw "
+                   f"axis); it re-seated the bit {sum(m.get('reengagements') or 0 for m in lost)} time(s) and "
+                   f"{sum(m['outcome'] == 'succeeded' for m in lost)} of these runs then got the screw out; "
+                   f"{len(gave_up)} failed with bit_disengaged. A re-seat (lift, move over the axis, Contact again) "
+                   "costs ≈ 1.6 s. The simulated head is frictionless with a flat dome (no socket holds the bit), "
+                   "so a 10 N side push slides the bit across it: easier to knock off than a real bit in a socket.")
     r0 = nom.get("rho_frc_first_second_max")
+    if r0 is not None and r0 >= 0.2:
+        out.append(f"- Force shaping as in A.3 Fig. 7/8: ρ_frc reaches {r0:.2f} within the first second after contact "
+                   f"(the UFIC takes over at ρ_imp = 1, the stiffness the approach had; with A.3's ρ_imp(0) = 0 at contact "
+                   f"it took ≈ 7 s, ln(1/ρ_min), and the levering force peaked at 7.6 N). Nominal peak filtered force "
+                   f"{fmt(nom.get('f_axis_filtered_max'), '.1f')} N, {fmt(nom.get('f_axis_peak_after_contact'), '.2f')} s "
+                   f"after contact (f_d = {nom['params']['f_d']:g} N); ρ_frc at the end {fmt(nom.get('rho_frc_end'), '.2f')}.")
     if r0 is not None and r0 < 0.2:
         out.append(f"- Force shaping differs from the paper's run: here ρ_frc is at most {r0:.3f} during the first second "
                    f"after contact and rises to {nom['rho_frc_max']:.2f} only late in the task (nominal figure), so the "
@@ -368,9 +418,17 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
                    "Contact primitive ends (core/skills/constrained.py), so the ramp starts at contact, whereas in "
                    "A.3 the robot starts in force control before contact.")
     if task.name == "levering":
+        out.append(f"- Paper profile (Fig. 5 top): ≈ 15 N at first contact, ≈ 12 N moving with the lid at ≈ 40 mm/s, "
+                   f"≈ 7 N at rest once fully open. Here: no separate first-contact peak (the tip arrives at the "
+                   f"10 mm/s Contact speed and the latch gives at ≈ 7.4 N within ≈ 30 ms), "
+                   f"{fmt(nom.get('f_axis_moving_mean'), '.1f')} N on average while the tip moves in faster than 20 mm/s "
+                   f"(up to {fmt(1e3 * nom['v_axis_filtered_max'] if nom.get('v_axis_filtered_max') is not None else None, '.0f')} mm/s), "
+                   "peaking at the value in the table.")
         out.append("- Success is counted when the lid passes 0.35 rad (half its 0.70 rad travel), where the skill stops; "
                    "the paper's run goes on until the lid is fully open and rests at ≈ 7 N, 0 mm/s — that last branch "
-                   "of the phase plot is therefore absent here.")
+                   "of the phase plot is therefore absent here. The light simulated lid (90 g, weak spring) does not "
+                   "slow the tip down: in one nominal run with the success check disabled it hit its 0.70 rad stop "
+                   "at ≈ 110 mm/s and the impact tripped the 40 N force limit, so stopping at 0.35 rad is kept.")
     out.append("- The paper shows one run per task and gives no success rate; the randomised success rate is "
                "this project's robustness figure, not a reproduction of a paper number.")
     if task.name == "unscrewing":
@@ -402,7 +460,7 @@ def run_task(task: Task, trials: int | None, workers: int, out_dir: str | os.Pat
     settings = sim_settings(task.name)
     report = {"experiment": task.name, "seed": task.seed, "summary": s, "trials": rows, "paper": dict(task.paper),
               "randomisation": {"offset_half_range_m": OFFSET_HALF_RANGE, "rel_sigma": task.rel_sigma,
-                                "push": {"delay_s": PUSH[0], "force_N": PUSH[1], "duration_s": PUSH[2],
+                                "push": {"delay_s": task.push_delay, "force_N": PUSH[0], "duration_s": PUSH[1],
                                          "every": "second randomised trial"}},
               "timing": timing, "sim_settings": settings, "figures": figs}
     write(out, task.name, _markdown(task, n, workers, rows, s, timing, settings, figs), report)

@@ -205,8 +205,17 @@ class UnscrewingSkill(ConstrainedSkill):
     # ---- reporting ----------------------------------------------------------------------------
     def live(self) -> dict[str, float | str]:
         out = super().live()
-        out.update(bit_engaged=0.0 if self.needs_reseat else 1.0, reengagements=float(self.reengagements),
-                   disengagements=float(self.disengagements), bit_offset_mm=1e3 * self.bit_offset)
+        n_max = self.params.max_reengagements
+        if self.t_engaged is None:  # the dashboard's "contact" field shows this string
+            state = "no contact yet"
+        elif self.needs_reseat:
+            state = f"bit off the head: re-seat {self.reengagements + 1} of {n_max}" \
+                if self.reengagements < n_max else "bit off the head: no re-seat left"
+        else:
+            state = "bit on the head" + (f" (re-seated {self.reengagements}×)" if self.reengagements else "")
+        out.update(contact_state=state, bit_engaged=0.0 if self.needs_reseat else 1.0,
+                   reengagements=float(self.reengagements), disengagements=float(self.disengagements),
+                   bit_offset_mm=1e3 * self.bit_offset)
         return out
 
     def trace_row(self, obs: Observation) -> tuple[float, ...]:
