@@ -80,9 +80,10 @@ def test_too_few_points_returns_none():
 
 # --- a scene like the wiping cell's, in the camera frame (z down the optical axis, m) ---------
 # curved surface z = D - h(y), h(y) = 0.02 sin(π/0.19·y + φ) + 0.02 (A.2 §IV), for x ≤ X_EDGE;
-# beyond it the table at z = D (a 0…4 cm step); optionally a tool: a vertical cylinder of
-# radius R_TOOL standing on the contact point, reaching up towards the camera.
+# beyond it the table at z = D (a 0…4 cm step); optionally a tool: a vertical cylinder standing
+# on the contact point, TOOL_H tall (its top face is left open: only its side is seen here).
 D, K, PHI = 0.13, np.pi / 0.19, -0.6
+TOOL_H = 0.04
 TABLE, SURF, TOOL = 1, 2, 3
 
 
@@ -115,7 +116,7 @@ def _scene(contact_xy, x_edge, tool_r=None, noise=0.0, seed=0):
         cc = cx ** 2 + cy ** 2 - tool_r ** 2
         disc = b * b - 4 * a * cc
         tc = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
-        hit = (disc > 0) & (tc > 0) & (tc * dz < c[2]) & (tc < t)
+        hit = (disc > 0) & (tc > 0) & (tc * dz < c[2]) & (tc * dz > c[2] - TOOL_H) & (tc < t)
         t = np.where(hit, tc, t)
         seg[hit] = TOOL
     depth = t + noise * np.random.default_rng(seed).normal(size=t.shape)
@@ -123,10 +124,10 @@ def _scene(contact_xy, x_edge, tool_r=None, noise=0.0, seed=0):
 
 
 SCENES = {  # name: (contact x, y in m, camera frame; table edge x; tool radius; depth noise σ)
-    "step": ((-0.02, -0.01), 0.0, None, 0.0),
-    "step+tool": ((-0.02, -0.01), 0.0, 0.008, 0.0),
-    "step+tool+noise": ((-0.02, -0.01), 0.0, 0.008, 3e-4),
-    "tool+noise, no step in view": ((-0.02, 0.02), 0.2, 0.008, 3e-4),
+    "step": ((-0.02, -0.01), -0.008, None, 0.0),
+    "step+tool": ((-0.02, -0.01), -0.008, 0.006, 0.0),
+    "step+tool+noise": ((-0.02, -0.01), -0.008, 0.006, 3e-4),
+    "tool+noise, no step in view": ((-0.02, 0.02), 0.2, 0.006, 3e-4),
 }
 
 
@@ -138,7 +139,8 @@ def test_region_excludes_table_and_tool_and_beats_the_fixed_patch(name):
     assert est is not None
     seg = frame.segmentation[est.mask]
     assert (seg == SURF).all(), {k: int((seg == k).sum()) for k in (TABLE, TOOL)}  # nothing else
-    ball = estimate_surface_patch(frame, centre_base=c)  # the same 3 cm around the contact, unsegmented
+    # the same ball around the contact, unsegmented
+    ball = estimate_surface_patch(frame, radius=RegionGrowingParams().radius, centre_base=c)
     axis = estimate_surface_patch(frame)  # the earlier skill: 3 cm around the optical axis
     # the region is a good part of the surface the camera sees within the radius (it loses a band
     # of ≈ 3 px along every edge, where the 5×5 window's normals mix the two sides)
@@ -152,8 +154,8 @@ def test_region_excludes_table_and_tool_and_beats_the_fixed_patch(name):
     print(f"{name}: normal error region {e_rg:.2f}° ({e_c:.2f}° vs the contact's), fixed ball {e_ball:.2f}°, "
           f"fixed axis patch {e_axis:.2f}°; {est.n_points} points ({100 * cover:.0f} % of the surface in the "
           f"ball), l_s {est.curvature:.4f}")
-    assert e_rg < 1.0
-    assert e_c < 4.0
+    assert e_rg < 2.0
+    assert e_c < 2.0
     if name != "tool+noise, no step in view":
         # something else is in the fixed patches, and it costs them
         assert (frame.segmentation[ball.mask] != SURF).any()

@@ -13,8 +13,10 @@ the two normals ≤ ``smooth_angle`` — and the region only
 grows on from pixels whose local curvature is ≤ ``curvature_max`` (smooth pixels are seeds,
 others only join). Geometry only: the segmentation image is never read.
 
-Cost, 64×48 frame, this VM (2 shared cores), measured by tests/test_estimation_surface.py's
-timing test: ≈ 0.6 ms per image for region growing + PCA (median of 50; budget 2 ms).
+Cost of ``estimate_surface`` (region growing + PCA) per 64×48 frame on this VM (2 shared cores,
+load ≈ 2): median 0.8 ms on frames of the wiping run, 1.1–1.2 ms on the synthetic step + tool +
+noise frame of tests/test_estimation_surface.py (median of 50; budget 2 ms). Only the bounding
+box of the ball around the contact is processed (the whole image: ≈ 1.8–1.9 ms).
 """
 
 from __future__ import annotations
@@ -37,7 +39,11 @@ class RegionGrowingParams:
     # largest distance of a neighbour from the pair's tangent plane: a step the range test passes
     # at oblique views; ≈ 3σ of the difference of two depths at the RealSense's ≈ 0.3 mm noise
     plane_tol: float = 0.0012
-    radius: float = 0.03  # segment points lie within this of the contact point (the local normal is wanted)
+    # segment points lie within this of the contact point: the normal at the contact is wanted, and
+    # the flange camera sees the contact at its image border, so the ball is cut there and a
+    # one-sided patch of a curved surface tilts its PCA normal (∝ radius; in the wiping run
+    # median 0.6 / 0.9 / 1.3° at 1.5 / 2 / 3 cm)
+    radius: float = 0.02
     seed_plane_tol: float = 0.003  # the contact point lies within this of the seed pixel's tangent plane
 
     def __post_init__(self):

@@ -238,10 +238,13 @@ def _segmentation_md(nom: dict, fixed: dict) -> list[str]:
     def row(label, key, spec=".2f", unit=""):
         return f"| {label} | {fmt(nom.get(key), spec)}{unit} | {fmt(fixed.get(key), spec)}{unit} |"
 
+    from core.skills.wiping_params import WipingParams
+    wp = WipingParams()
     return ["### Surface segmentation: region growing vs the earlier fixed patch", "",
             "The same nominal run with the depth image segmented by region growing from the contact point "
-            "(A.2 §III-B; core/estimation/region_growing.py) before the eq. 14–16 PCA, and with the earlier "
-            "fixed patch (all hits within 3 cm of the optical axis, which is 6 cm beside the tool). Normal "
+            f"(A.2 §III-B; core/estimation/region_growing.py; segment within {100 * wp.region_radius:g} cm of the "
+            "contact) before the eq. 14–16 PCA, and with the earlier fixed patch (all hits within "
+            f"{100 * wp.patch_radius:g} cm of the optical axis, which is 6 cm beside the tool). Normal "
             "error: angle between each estimate the skill used and the true surface normal at the contact point.", "",
             "| quantity | region growing (nominal) | fixed patch |", "|---|---|---|",
             f"| outcome | {nom['outcome']} | {fixed['outcome']} |",

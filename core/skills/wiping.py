@@ -75,7 +75,7 @@ class Align(py_trees.behaviour.Behaviour):
         self.frame_t = -1.0
         self._hist: deque[tuple[float, np.ndarray]] = deque(maxlen=int(self.HISTORY_S * 1000))
         p = ctx.params
-        self.rg = RegionGrowingParams(radius=p.patch_radius)
+        self.rg = RegionGrowingParams(radius=p.region_radius)
 
     def contact_at(self, t: float) -> np.ndarray:
         """TCP (base frame) at the tick nearest to time t."""
