@@ -273,6 +273,14 @@ def _segmentation_notes(nom: dict, fixed: dict) -> list[str]:
            "look at equally oriented surface; they differ on the frames where the surface's x edge — and the "
            "table 0–4 cm below it — is in view: the fixed patch then takes in table points, the grown segment "
            "stops at the step (tests/test_skills_wiping.py checks it against the segmentation image)."]
+    ma, mb = nom.get("normal_err_deg_median"), fixed.get("normal_err_deg_median")
+    if ma is not None and mb is not None and ma > mb:
+        out.append(f"- The median error is larger with region growing ({ma:.2f}° vs {mb:.2f}°): the contact lies just "
+                   "outside the camera's image (the camera is 6 cm beside the tool), so the segment within the radius of "
+                   "the contact is the part of that ball the image still shows — one-sided, and on a curved surface a "
+                   "one-sided patch tilts the PCA normal (the tilt grows with the radius, hence 2 cm). The fixed patch "
+                   "is centred in the image and 6 cm away along x, along which this surface does not curve, so away "
+                   "from the edge it is unbiased here; on a surface curved along x too it would not be.")
     la, lb = nom.get("l_s_max"), fixed.get("l_s_max")
     if la is not None and lb is not None:
         out.append(f"- The curvature l_s that enters the alignment monitor (γ l_s, eq. 17) peaks at {la:.4f} with "
