@@ -3,7 +3,9 @@
 All lengths in metres. ``clearance`` is the gap per side between object and hole as the
 paper gives it; ``sim_clearance`` is what the simulation uses (see models/CONTACT.md):
 C's 0.025 mm is below what 1 ms contacts resolve, so it is scaled ×2 (SPEC §6). Every
-number that depends on C's clearance must quote ``sim_clearance``.
+number that depends on C's clearance must quote ``sim_clearance``; so do the insertion skill's
+per-object defaults (core/skills/insertion_params.py: ``TILT_SCALE`` = sim_clearance / A's, and
+the 20 mm ``H_ABOVE`` of the 0.05 mm objects B and C).
 """
 
 from __future__ import annotations

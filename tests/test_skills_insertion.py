@@ -99,7 +99,8 @@ def test_nominal_insertion_of_A_succeeds_in_sim():
 
 def test_bt_stops_wiggling_when_aligned_and_beats_the_fsm():
     """A.1 Fig. 3: same parameters, the BT pushes once aligned (T2) and finishes before the FSM
-    (deterministic simulation: 7.28 s vs 7.90 s measured)."""
+    (deterministic simulation: 6.70 s vs 7.09 s measured; 7.28 vs 7.90 s before the push
+    target lost its cap at goal + 2 mm)."""
     bt, nodes = _run(SIM_FEASIBLE)
     fsm, _ = _run({**SIM_FEASIBLE, "method": "fsm"})
     rb, rf = bt.result(), fsm.result()
@@ -121,3 +122,61 @@ def test_five_mm_fixture_offset_makes_it_fail():
     assert r["outcome"] == "failed"
     assert r["failure_reason"] in ("search_force_limit", "force_limit", "timeout")
     assert r["depth"] < 0.002  # it never got into the hole
+
+
+def test_objects_get_their_defaults_and_explicit_values_win():
+    """insertion_params: B and C (0.05 mm) stop 20 mm above the entry and wiggle with half of
+    Table I's tilt torques (clearance / A's); A and D keep 5 mm and Table I."""
+    for obj, h, k in (("A", 0.005, 1.0), ("B", 0.020, 0.5), ("C", 0.020, 0.5), ("D", 0.005, 1.0)):
+        s = InsertionSkill(InsertionParams(object=obj))
+        assert (s.h_above, s.tilt_scale) == (pytest.approx(h), pytest.approx(k))
+        assert s.approach_pose[0] == pytest.approx(s.p_hole - h * s.axis_in)
+        p = s.params
+        w = wiggle_wrench_ee(s.wiggle_params, 0.37)
+        assert w[3] == pytest.approx(k * p.a_rx * np.sin(2 * np.pi * p.f_rx * 0.37 + p.phi_rx))
+        assert w[4] == pytest.approx(k * p.a_ry * np.sin(2 * np.pi * p.f_ry * 0.37 + p.phi_ry))
+        assert w[0] == pytest.approx(p.a_x * np.sin(2 * np.pi * p.f_x * 0.37 + p.phi_x))  # unscaled
+        assert w[5] == pytest.approx(p.a_rz * np.sin(2 * np.pi * p.f_rz * 0.37 + p.phi_rz))
+    s = InsertionSkill(InsertionParams(object="C", h_above=0.005, tilt_scale=1.0))
+    assert (s.h_above, s.tilt_scale) == (0.005, 1.0)
+    assert s.result()["tilt_scale"] == 1.0
+
+
+def test_push_target_keeps_its_lead_past_the_goal():
+    """The target leads the TCP by up to e_push_max also near the goal: a cap at goal + 2 mm made
+    the push fade there and B crept into its timeout just short of 40 mm."""
+    s = InsertionSkill(InsertionParams(object="B"))
+    s._depth = s.depth_d = 0.0393  # jammed 0.7 mm short of the goal, past the entry
+    for _ in range(2000):
+        s.insertion_command()
+    assert s.depth_d == pytest.approx(0.0393 + s.params.e_push_max)
+
+
+@pytest.mark.parametrize("obj", ["A", "B", "C", "D"])
+def test_each_object_inserts_nominally_within_t_max(obj):
+    """Nominal run per object (Table I, a_rz = 0.5 N·m, the object's defaults): it reaches its
+    depth goal well inside t_max (measured 6.7 / 12.1 / 9.6 / 5.4 s for A / B / C / D; B took
+    28.1 s of the 30 s before the fixes), and the peg touches the board within its clearance of
+    the hole axis (radially for B, C; per side for A, D) — with a 5 mm approach stop C touched
+    59 µm off, on the rim."""
+    from models.parts import OBJECTS
+
+    scene = SceneConfig.for_task(f"insertion_{obj}")
+    sim = Simulator(scene, SimOptions(camera=CameraConfig(rate_hz=0)))
+    prog = InsertionSkill(InsertionParams(object=obj, **SIM_FEASIBLE))
+    sim.set_program(prog)
+    lateral = None
+    for _ in range(int((prog.t_max + 1.0) * 1000)):
+        sim.tick()
+        if lateral is None and prog.t_contact is not None:
+            rel = sim.last_obs.dyn.p_tcp - prog.p_hole
+            off = rel - (rel @ prog.axis_in) * prog.axis_in  # base x, y are the hole's section axes
+            lateral = float(np.linalg.norm(off)) if OBJECTS[obj].shape == "cylinder" else float(np.abs(off).max())
+        if prog.status() != "running" or sim.fault is not None:
+            break
+    assert sim.fault is None
+    r = prog.result()
+    assert r["outcome"] == "succeeded", r
+    assert r["depth"] >= r["depth_goal"] and r["d_final"] < 1e-3
+    assert r["t_exe"] < 20.0 < prog.t_max
+    assert lateral is not None and lateral < OBJECTS[obj].sim_clearance, lateral
