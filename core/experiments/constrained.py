@@ -327,8 +327,11 @@ def _markdown(task: Task, n: int, workers: int, rows: list[dict], s: dict, timin
     L += settings_md(settings)
     if task.name == "unscrewing":
         L += ["", "Screw head contact: frictionless (the head has priority 1, condim 1, models/CONTACT.md §5): "
-              "a real bit turns with the screw, the simulated one is welded to the tool. The thread is two "
-              "position servos (600 rpm once the bit pushes ≥ 10 N, stops below 8 N)."]
+              "a real bit turns with the screw, the simulated one is welded to the tool. The head's top face is a "
+              "flat dome 0.5 mm high (an ellipsoid on the Ø13 mm cylinder), not a flat cylinder face: on the flat "
+              "face MuJoCo 4.0.1's multi-point collider now and then reported for one step a 5.8 mm penetration "
+              "with a sideways normal (≈ 700 N), which at the full 20 N push tripped the 40 N force limit in 5 of "
+              "21 trials. The thread is two position servos (600 rpm once the bit pushes ≥ 10 N, stops below 8 N)."]
     else:
         L += ["", "Lid: a seesaw whose latch holds 0.15 N·m (≈ 7.4 N at the 22 mm push point) "
               "(models/CONTACT.md §5); the lever pushes its tail down while sweeping along the hinge axis."]
@@ -404,7 +407,9 @@ def _honest(task: Task, nom: dict, s: dict, rows: list[dict]) -> list[str]:
     if r0 is not None and r0 >= 0.2:
         out.append(f"- Force shaping as in A.3 Fig. 7/8: ρ_frc reaches {r0:.2f} within the first second after contact "
                    f"(the UFIC takes over at ρ_imp = 1, the stiffness the approach had; with A.3's ρ_imp(0) = 0 at contact "
-                   f"it took ≈ 7 s, ln(1/ρ_min), and the levering force peaked at 7.6 N). Nominal peak filtered force "
+                   f"ρ_frc took ≈ 7 s, ln(1/ρ_min), to reach 1"
+                   + ("; the levering force then peaked at 7.6 N, 6.7 s after contact" if task.name == "levering" else "")
+                   + "). Nominal peak filtered force "
                    f"{fmt(nom.get('f_axis_filtered_max'), '.1f')} N, {fmt(nom.get('f_axis_peak_after_contact'), '.2f')} s "
                    f"after contact (f_d = {nom['params']['f_d']:g} N); ρ_frc at the end {fmt(nom.get('rho_frc_end'), '.2f')}.")
     if r0 is not None and r0 < 0.2:
