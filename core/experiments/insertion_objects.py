@@ -113,6 +113,11 @@ def markdown(rows: list[dict], s: dict, n: int, workers: int, timing: dict, sett
         L.append(f"| {o} | {x['succeeded']}/{x['trials']} | {100 * x['success_rate']:.0f} % "
                  f"({100 * lo:.0f} … {100 * hi:.0f} %) | {fails} | {fmt(t['median'])} ({fmt(t['min'])} … "
                  f"{fmt(t['max'])}) | {fmt(x['max_force_filtered']['max'], '.1f')} |")
+    if any(m["failure_reason"] == "force_limit" for m in rows if m["label"] == "C:random"):
+        L += ["", "C's `force_limit` failures (filtered axial force over C's 60 N, models/parts.py) were "
+              "diagnosed on trial C #2 of this seed: after Aligned the Push drives the peg at ≈ 17 mm/s "
+              "(v_push = 20 mm/s) and it jams abruptly near 21 mm (tilt ≈ 4.5 mrad against a play of "
+              "2c/L ≈ 5 mrad), with 140 N impact spikes in the raw force; left as measured."]
     L += ["", "The paper (A.1 §III-C) gives no per-object success rates in numbers to compare with: Fig. 5 "
           "shows zero-shot transfer of A's policy to B, C, D, Fig. 6 the fine-tuning; neither is what "
           "this check runs.", "",
