@@ -3,8 +3,8 @@ the surface normals within similar orientations to segment the point clouds", af
 RegionGrowing / Westfechtel et al.), so that the PCA of eq. 14–16 sees only the surface under
 the tool and not the table, the tool or other objects in view.
 
-The image is a grid, so neighbours are pixels (4-connectivity) and everything is whole-image
-numpy: per-pixel normals and curvature from box-filtered moments, one boolean per neighbour
+The image is a grid, so neighbours are pixels (4-connectivity) and everything is vectorised
+numpy over the image: per-pixel normals and curvature from box-filtered moments, one boolean per neighbour
 pair (edge) for "consistent", and the component containing the seed from one
 ``scipy.ndimage.label`` on a doubled grid whose odd cells are the edges (scipy comes with
 scikit-learn). PCL semantics: a pixel joins when its edge to a region pixel is consistent — range
@@ -37,7 +37,8 @@ class RegionGrowingParams:
     curvature_max: float = 0.02  # pixels with a local l (eq. 16 over the window) above this join, never grow
     jump_rel: float = 0.04  # largest range jump between neighbours, relative to the range (-)
     # largest distance of a neighbour from the pair's tangent plane: a step the range test passes
-    # at oblique views; ≈ 3σ of the difference of two depths at the RealSense's ≈ 0.3 mm noise
+    # at oblique views; ≈ 3σ of the difference of two depths with 0.3 mm depth noise (the synthetic
+    # tests' σ, an assumed sensor figure; the simulator's ray casting has no noise)
     plane_tol: float = 0.0012
     # segment points lie within this of the contact point: the normal at the contact is wanted, and
     # the flange camera sees the contact at its image border, so the ball is cut there and a
