@@ -143,6 +143,18 @@ def trial_metrics(r: dict) -> dict:
     return out
 
 
+def _task_rows(r: dict, on: np.ndarray) -> np.ndarray:
+    """The trace rows from the first to the last task-phase row, rows outside the task phase
+    (a re-seat of the bit: force control off) set to NaN so the plotted lines break there."""
+    a = np.array(r["trace"]["rows"], dtype=float)
+    k = np.nonzero(on)[0]
+    a, on = a[k[0]:k[-1] + 1].copy(), on[k[0]:k[-1] + 1]
+    t = a[:, r["trace"]["columns"].index("t")].copy()
+    a[~on] = np.nan
+    a[:, r["trace"]["columns"].index("t")] = t
+    return a
+
+
 def _figures(task: Task, results: list[dict], out_dir: Path) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
@@ -155,7 +167,7 @@ def _figures(task: Task, results: list[dict], out_dir: Path) -> list[str]:
         on = task_phase(r)
         if not on.any():
             continue
-        a = np.array(r["trace"]["rows"])[on]
+        a = _task_rows(r, on)
         c = r["trace"]["columns"]
         nominal = r["label"] == "nominal"
         col = "k" if nominal else ("C0" if r["outcome"] == "succeeded" else "C3")
@@ -180,7 +192,7 @@ def _figures(task: Task, results: list[dict], out_dir: Path) -> list[str]:
         on = task_phase(r)
         if not on.any():
             continue
-        a = np.array(r["trace"]["rows"])[on]
+        a = _task_rows(r, on)
         c = r["trace"]["columns"]
         t = a[:, c.index("t")] - a[0, c.index("t")]
         nominal = r["label"] == "nominal"
