@@ -29,6 +29,6 @@ class UnscrewingParams(BaseModel):
     # bit engagement (core/skills/unscrewing.py, BitCheck): from F/T and kinematics only
     max_reengagements: int = Field(3, ge=0, le=10, description="re-seats of the bit allowed after it lost the head; one more loss fails with bit_disengaged")
     plunge_max: float = Field(0.001, ge=0.0002, le=0.005, description="TCP advance along the tool axis past where the head last held it that means nothing is under the bit, m (the screw only rises; the thread gives 50 µm at 20 N)")
-    lateral_max: float = Field(0.004, ge=0.001, le=0.02, description="TCP offset from the screw axis (the engaged contact point's line) past which a lost push means the bit is off the head, m")
+    lateral_max: float = Field(0.004, ge=0.001, le=0.02, description="TCP offset from the screw axis (the line through the first contact point) past which a lost push means the bit is off the head, m: the bit engaged within ±3 mm of the true axis (the fixture offset), so its centre can leave the Ø13 mm head after 6.5 − 3 = 3.5 mm; alone, without the lost push, it never triggers")
     force_lost_ratio: float = Field(0.3, ge=0.05, le=0.9, description="measured push below this fraction of the commanded ρ_frc·f_d counts as lost")
     engage_settle: float = Field(0.05, ge=0.0, le=1.0, description="time after a (re-)contact before the check runs (the push builds up), s")
