@@ -30,9 +30,10 @@ class DepthFrame:
         return rays @ self.R_base.T + self.pos_base
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # read-only by convention: a frozen dataclass's __init__ costs 1 µs more per tick
 class Observation:
-    """State at the start of a tick. Base-frame vectors, SI units.
+    """State at the start of a tick. Base-frame vectors, SI units. Treat as read-only: it is
+    shared by the program, the guard, the telemetry and the snapshots.
 
     ``wrench_ext`` is the wrench the environment exerts on the tool, at the TCP, base axes
     [f (N); m (Nm)], from the wrist F/T sensor with the tool's own weight and inertia removed.

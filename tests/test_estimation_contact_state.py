@@ -123,3 +123,18 @@ def test_no_alignment_without_a_peak():
     _run(est, depth, speed, fres)  # flat F_res
     assert ContactState.ALIGNED not in [s for _, s in est.events]
     assert est.state == ContactState.UNSTUCK
+
+
+def test_incremental_filter_stays_exact_over_a_long_run_and_per_channel():
+    # the O(1) sliding form must not drift: compare with the direct convolution after 10⁵ samples
+    rng = np.random.default_rng(3)
+    x = 0.3 + 1e-3 * rng.normal(size=100_007)
+    f = BlackmanFilter(50)
+    out = [f.update(v) for v in x]
+    w = blackman_window(50)
+    for k in (60, 5_000, 100_006):
+        assert out[k] == pytest.approx(float(w[::-1] @ x[k - 49:k + 1]), abs=1e-13)
+    g = BlackmanFilter(50, channels=2)
+    two = [g.update((a, -2 * a)) for a in x[:500]]
+    np.testing.assert_allclose([t[0] for t in two], out[:500], atol=1e-13)
+    np.testing.assert_allclose([t[1] for t in two], -2 * np.array(out[:500]), atol=1e-13)

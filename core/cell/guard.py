@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ class InstabilityGuard:
         self._vmax = VELOCITY_LIMITS * cfg.velocity_factor
         self._inv_vmax = 1.0 / self._vmax
         self._sat_ticks = 0
-        self._tau_sat = TORQUE_LIMITS - 1e-9
+        self._inv_tau_sat = 1.0 / (TORQUE_LIMITS - 1e-9)
         self._max_speed_sq = cfg.max_tcp_speed ** 2
 
     def reset(self):
@@ -31,10 +32,12 @@ class InstabilityGuard:
     def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> str | None:
         """Reason to stop for a non-finite or exploding state, else None.
 
-        The fast path is one scaled max over the arm's velocities: NaN compares False, so it
-        also sends non-finite states to the slow path (a bad qpos shows up in MuJoCo's own
-        warnings, which the simulator checks)."""
-        if np.abs(qvel[:7] * self._inv_vmax).max() <= 1.0:
+        The fast path is one scaled max over the arm's velocities (on Python floats: fewer
+        numpy calls per tick); a non-finite velocity fails its dot-product check and takes the
+        slow path (a bad qpos shows up in MuJoCo's own warnings, which the simulator checks)."""
+        scaled = qvel[:7] * self._inv_vmax
+        # Python's max skips NaN (comparisons are False), so finiteness is checked by the dot
+        if math.isfinite(scaled.dot(scaled)) and max(map(abs, scaled.tolist())) <= 1.0:
             return None
         if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
             return "non-finite simulator state (NaN/inf in qpos or qvel)"
@@ -44,13 +47,14 @@ class InstabilityGuard:
                 f"{self._vmax[j]:.2f} rad/s ({self.cfg.velocity_factor}× the limit)")
 
     def check_command(self, tau: np.ndarray, dt: float, v_tcp: np.ndarray) -> str | None:
-        if (np.abs(tau) >= self._tau_sat).any():
+        if max(map(abs, (tau * self._inv_tau_sat).tolist())) >= 1.0:
             self._sat_ticks += 1
             if self._sat_ticks * dt >= self.cfg.saturation_time:
                 return f"joint torques saturated for {self.cfg.saturation_time:.2f} s"
         else:
             self._sat_ticks = 0
         v = v_tcp[:3]
-        if v @ v > self._max_speed_sq:
-            return f"TCP speed {float(np.sqrt(v @ v)):.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
+        sp = float(v.dot(v))
+        if sp > self._max_speed_sq:
+            return f"TCP speed {sp ** 0.5:.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
         return None

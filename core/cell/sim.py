@@ -73,6 +73,9 @@ class SimOptions:
     camera: CameraConfig = field(default_factory=CameraConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
     telemetry_seconds: float = 10.0
+    #: Write the telemetry ring and ask the program for its live info every tick. Headless runs
+    #: that read neither (core.skills.runner) turn it off: ≈ 6 µs of a ≈ 120 µs tick.
+    record_telemetry: bool = True
 
 
 class Simulator:
@@ -86,6 +89,7 @@ class Simulator:
         self.dt = float(self.model.opt.timestep)
         self.telemetry = telemetry or TelemetryBuffer(self.options.telemetry_seconds, self.dt)
         self.timing = TickTiming()
+        self._record = self.options.record_telemetry
         m = self.model
         self._fixtures = [FIXTURES[n].bind(m) for n in scene.fixtures]
         self._ft_force = m.sensor_adr[m.sensor("ft_force").id]
@@ -174,9 +178,9 @@ class Simulator:
         centre of mass, r_tcp: TCP, both constant in the site frame), i.e. one constant 6×9 map.
         The tool's inertial forces are not removed (≲ 0.3 N at the accelerations of the skills).
         """
-        x = np.concatenate((self._ft_view, R_site.T @ self._tool_weight))
-        y = (self._ft_map @ x).reshape(2, 3)
-        return (y @ R_site.T).reshape(-1)
+        # .dot, not @: on these small arrays numpy's matmul costs twice as much per call
+        x = np.concatenate((self._ft_view, self._tool_weight.dot(R_site)))  # [f_s; m_s; Rᵀ w]
+        return self._ft_map.dot(x).reshape(2, 3).dot(R_site.T).reshape(-1)
 
     def _build_ft_map(self) -> np.ndarray:
         m = self.model
@@ -228,7 +232,7 @@ class Simulator:
                 self._started = True
                 self.program.start(obs)
             tau = apply_limits(np.asarray(self.program.tick(obs), dtype=float), self.tau_cmd, self.dt)
-            info = self.program.info()
+            info = self.program.info() if self._record else _NO_STATE
         except NonFiniteCommand as e:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
             tau, info = self._hold_now(obs), {}
@@ -260,8 +264,9 @@ class Simulator:
             self.stop(reason, frozen="non-finite" in reason)
         self._camera.tick(m, d, d.time)
         t4 = _PERF()
-        self.telemetry.write(np.concatenate(([obs.t], obs.q, obs.dq, tau, obs.dyn.p_tcp, obs.dyn.v_tcp,
-                                             obs.wrench_ext)), info)
+        if self._record:
+            self.telemetry.write(np.concatenate(([obs.t], obs.q, obs.dq, tau, obs.dyn.p_tcp, obs.dyn.v_tcp,
+                                                 obs.wrench_ext)), info)
         self.last_obs = obs
         self.last_info = info
         t5 = _PERF()

@@ -90,10 +90,11 @@ class CartesianImpedance(TaskSpaceLaw):
         return self.torque(obs, target.p, target.R, target.twist, wrench_ff=target.wrench_ff, accel=target.accel)
 
     def torque(self, obs: Observation, p_d: np.ndarray, R_d: np.ndarray, twist: np.ndarray | None = None, *,
-               wrench_ff_ee: np.ndarray | None = None, wrench_ff: np.ndarray | None = None,
+               wrench_ff_ee: np.ndarray | list[float] | None = None, wrench_ff: np.ndarray | None = None,
                accel: np.ndarray | None = None) -> np.ndarray:
         """Eq. 2 for x_d = (``p_d`` m, ``R_d``), ẋ_d = ``twist``, ẍ_d = ``accel`` (base axes, None =
-        0); F_ff = ``wrench_ff_ee`` (EE axes) + ``wrench_ff`` (base axes), [N; Nm]."""
+        0); F_ff = ``wrench_ff_ee`` (EE axes; an array or a list of 6 floats, which saves the
+        skills that build it from scalars two numpy calls a tick) + ``wrench_ff`` (base axes), [N; Nm]."""
         if not self._started:
             self.start(obs)
         dyn, ts = obs.dyn, self.ts
@@ -105,7 +106,8 @@ class CartesianImpedance(TaskSpaceLaw):
         if wrench_ff_ee is None:
             F_ee = [-(k * x + d * v) for (k, d), x, v in zip(self._KD, xt, xdt)]
         else:
-            F_ee = [f - k * x - d * v for (k, d), x, v, f in zip(self._KD, xt, xdt, wrench_ff_ee.tolist())]
+            f_ff = wrench_ff_ee if isinstance(wrench_ff_ee, list) else wrench_ff_ee.tolist()
+            F_ee = [f - k * x - d * v for (k, d), x, v, f in zip(self._KD, xt, xdt, f_ff)]
         F = np.array(ee_to_base(Rl, F_ee))  # base axes
         if wrench_ff is not None:
             F = F + wrench_ff

@@ -13,6 +13,7 @@ built) and small saturation helpers the controllers share.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -52,6 +53,14 @@ def check_finite(tau: np.ndarray, who: str = "controller") -> np.ndarray:
     return tau
 
 
+@functools.lru_cache(maxsize=8)
+def _rate_step(dt: float) -> np.ndarray:
+    """The largest change of the command in one tick of ``dt`` s, Nm (one array per tick length)."""
+    step = TORQUE_RATE_LIMITS * dt
+    step.setflags(write=False)
+    return step
+
+
 def apply_limits(tau: np.ndarray, tau_prev: np.ndarray | None, dt: float) -> np.ndarray:
     """Joint torque command (7,), Nm → the command the Panda accepts.
 
@@ -61,7 +70,7 @@ def apply_limits(tau: np.ndarray, tau_prev: np.ndarray | None, dt: float) -> np.
     if not is_finite(tau):
         raise NonFiniteCommand(f"non-finite torque command {np.asarray(tau).tolist()}")
     if tau_prev is not None:
-        step = TORQUE_RATE_LIMITS * dt
+        step = _rate_step(dt)
         tau = np.minimum(np.maximum(tau, tau_prev - step), tau_prev + step)
     return np.minimum(np.maximum(tau, _TAU_MIN), _TAU_MAX)
 

@@ -56,9 +56,9 @@ class BlackmanFilter:
         if self._count < n:
             self._count += 1
             k = self._count  # newest k samples end at buf[i+n] inclusive
-            y = self._w_rev[n - k:] @ self._buf[i + n + 1 - k:i + n + 1] / self._cum[k - 1]
-        else:
-            y = self._w_rev @ self._buf[i + 1:i + n + 1]
+            y = self._w_rev[n - k:].dot(self._buf[i + n + 1 - k:i + n + 1]) / self._cum[k - 1]
+        else:  # .dot, not @: numpy's matmul costs twice as much on arrays this small
+            y = self._w_rev.dot(self._buf[i + 1:i + n + 1])
         return y if self._buf.ndim == 2 else float(y)
 
 

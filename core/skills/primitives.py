@@ -96,7 +96,7 @@ class Contact(py_trees.behaviour.Behaviour):
         c.p_d = self.p0 + travel * c.axis_in
         c.R_d = c.approach_pose[1]
         c.twist_d = self.v_d
-        f_axial = -float(c.obs.wrench_ext[:3] @ c.axis_in)  # environment pushing back, N
+        f_axial = -float(c.obs.wrench_ext[:3].dot(c.axis_in))  # environment pushing back, N
         if f_axial > c.f_contact or c.depth() > c.eps_in:
             c.twist_d = None
             c.on_contact()

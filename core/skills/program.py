@@ -118,7 +118,7 @@ class SkillProgram:
 
     def _check(self, obs: Observation) -> str | None:
         w = obs.wrench_ext[:3]
-        f = math.sqrt(float(w @ w))
+        f = math.sqrt(w.dot(w))  # .dot, not @: numpy's matmul costs twice as much on 3-vectors
         ff = self.f_filtered = self._f_filter.update(f)
         m = self.metrics
         if f > m.max_force:
@@ -130,7 +130,7 @@ class SkillProgram:
         if ff > self.force_limit:
             return "force_limit"
         v = obs.dyn.v_tcp[:3]
-        sp = float(v @ v)
+        sp = float(v.dot(v))
         if not sp <= self.v_limit * self.v_limit:  # also catches NaN
             return "instability"
         return self.guard(obs)
@@ -149,12 +149,10 @@ class SkillProgram:
                 reason = self._check(obs)
                 if reason is not None:
                     self._finish("failed", reason)
-            tip = self.root.tip()
-            self._tip = self._path(tip) if tip is not None else "-"
         tau = self.control(obs)
         if self._status == "running":
             m = self.metrics
-            m.energy += abs(float((tau - obs.dyn.nle) @ obs.dq)) * 1e-3
+            m.energy += abs(tau.dot(obs.dq) - obs.dyn.nle.dot(obs.dq)) * 1e-3
             d = self.distance_to_goal(obs)
             m.d_sum += d
             m.n += 1
@@ -178,6 +176,9 @@ class SkillProgram:
         return self._status
 
     def info(self) -> dict[str, float | str]:
+        if self._status == "running":  # here, not in tick: headless runs never ask (3 calls a tick)
+            tip = self.root.tip()
+            self._tip = self._path(tip) if tip is not None else "-"
         out: dict[str, float | str] = {"bt_node": self._tip, "skill_t": self.t}
         p_d = getattr(self, "p_d", None)  # the impedance set-point the behaviours wrote: the target
         if p_d is not None:

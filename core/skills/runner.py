@@ -48,7 +48,7 @@ def simulate(name: str, params: dict[str, Any] | None = None, record: bool = Fal
     p = parse_params(name, params or {})
     scene = scene or SceneConfig.for_task(spec.scene_for(p))
     cam = CameraConfig() if name in CAMERA_SKILLS else CameraConfig(rate_hz=0)
-    sim = Simulator(scene, SimOptions(camera=cam))
+    sim = Simulator(scene, SimOptions(camera=cam, record_telemetry=False))  # nobody reads them
     prog = spec.make_program(p, record=record)
     sim.set_program(prog)
     n_max = int(((max_time if max_time is not None else prog.t_max + 5.0)) / sim.dt)
