@@ -30,6 +30,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "wiping": ("core.experiments.wiping", "run"),
     "levering": ("core.experiments.constrained", "run_levering"),
     "unscrewing": ("core.experiments.constrained", "run_unscrewing"),
+    "insertion-objects": ("core.experiments.insertion_objects", "run"),
 }
 
 REPORTS_DIR = Path(__file__).resolve().parents[2] / "reports"
