@@ -205,10 +205,10 @@ class Simulator:
         return out
 
     def observe(self) -> Observation:
-        q = self._qpos7.copy()
-        dq = self._qvel7.copy()
+        q_dq = np.concatenate((self._qpos7, self._qvel7))  # one copy; q and dq are views of it
+        q, dq = q_dq[:7], q_dq[7:]
         dyn = self.robot.compute(q, dq)
-        return Observation(t=self.data.time, q=q, dq=dq, tau_measured=self._tau_view.copy(),
+        return Observation(t=self.data.time, q=q, dq=dq, q_dq=q_dq, tau_measured=self._tau_view.copy(),
                            wrench_ext=self._wrench_ext(self._ft_xmat.reshape(3, 3)), dyn=dyn,
                            fixture_state=self.fixture_state() if self._fixtures else _NO_STATE,
                            depth=self._camera.latest)

@@ -156,12 +156,13 @@ class NullSpace:
             self.q_n = q.copy()
         self._N_id = None
 
-    def torque(self, ts: TaskSpace, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def torque(self, ts: TaskSpace, q_dq: np.ndarray) -> np.ndarray:
+        """``q_dq`` (14,): [q rad; q̇ rad/s] (Observation.q_dq)."""
         if ts.N is not self._N_id:  # N was refreshed
             self._N_id = ts.N
             self._c0 = ts.N.dot(self._k * self.q_n)
             self._A = np.hstack((self._k * ts.N, self._d * ts.N))
-        return self._c0 - self._A.dot(np.concatenate((q, dq)))
+        return self._c0 - self._A.dot(q_dq)
 
 
 class TaskSpaceLaw:
@@ -181,4 +182,4 @@ class TaskSpaceLaw:
 
     def with_null_space(self, tau: np.ndarray, obs: Observation) -> np.ndarray:
         """τ + τ_null, or τ when the posture term is off."""
-        return tau + self.null.torque(self.ts, obs.q, obs.dq) if self.null.active else tau
+        return tau + self.null.torque(self.ts, obs.q_dq) if self.null.active else tau

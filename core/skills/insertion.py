@@ -33,13 +33,14 @@ from models.fixtures import hole_pose
 from models.parts import OBJECTS
 
 
-def wiggle_wrench_ee(p: InsertionParams, t: float) -> np.ndarray:
-    """F_ff in the EE frame at time t s (A.1 eq. 3): [N, N, N, Nm, Nm, Nm]; z is the constant a_z."""
+def wiggle_wrench_ee(p: InsertionParams, t: float) -> list[float]:
+    """F_ff in the EE frame at time t s (A.1 eq. 3): [N, N, N, Nm, Nm, Nm]; z is the constant a_z.
+    A list: the impedance law reads it as floats, so an array would cost two numpy calls a tick."""
     s = math.sin  # scalars: math is ~10x cheaper than numpy per call
     tp = 2 * math.pi * t
-    return np.array([p.a_x * s(tp * p.f_x + p.phi_x), p.a_y * s(tp * p.f_y + p.phi_y), p.a_z,
-                     p.a_rx * s(tp * p.f_rx + p.phi_rx), p.a_ry * s(tp * p.f_ry + p.phi_ry),
-                     p.a_rz * s(tp * p.f_rz + p.phi_rz)])
+    return [p.a_x * s(tp * p.f_x + p.phi_x), p.a_y * s(tp * p.f_y + p.phi_y), p.a_z,
+            p.a_rx * s(tp * p.f_rx + p.phi_rx), p.a_ry * s(tp * p.f_ry + p.phi_ry),
+            p.a_rz * s(tp * p.f_rz + p.phi_rz)]
 
 
 class Aligned(py_trees.behaviour.Behaviour):
@@ -104,6 +105,7 @@ class InsertionSkill(SkillProgram):
         obj = OBJECTS[p.object]
         self.p_hole, R_hole = hole_pose(p.object)  # nominal: the skill does not know faults
         self.axis_in = R_hole[:, 2].copy()  # tool z points down the hole
+        self._axis_l, self._p_hole_l = self.axis_in.tolist(), self.p_hole.tolist()
         self.depth_goal = p.depth_goal if p.depth_goal is not None else DEPTH_GOAL[p.object]
         self.p_goal = self.p_hole + self.depth_goal * self.axis_in
         self.h_above = p.h_above if p.h_above is not None else H_ABOVE[p.object]
@@ -119,7 +121,7 @@ class InsertionSkill(SkillProgram):
         self.contact_max_depth = 0.01  # m below the entry without any contact: the hole is not there
         self.impedance = skill_impedance(self.K_approach)  # A.1 eq. 2, core.control's law
         self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), R_hole.copy(), None  # its reference
-        self.F_ff_ee: np.ndarray | None = None  # its feed-forward wrench, EE axes (the wiggle, eq. 3)
+        self.F_ff_ee: list[float] | None = None  # its feed-forward wrench, EE axes (the wiggle, eq. 3)
         self.estimator = ContactStateEstimator()
         self.t_contact: float | None = None
         self.depth_d = 0.0  # target depth while inserting, m
@@ -166,12 +168,19 @@ class InsertionSkill(SkillProgram):
 
     # ---- SkillProgram hooks -------------------------------------------------------------------
     def before_tree(self, obs: Observation) -> None:
-        rel = obs.dyn.p_tcp - self.p_hole
-        self._depth = float(rel @ self.axis_in)
-        self._rel2 = float(rel @ rel)
-        self._speed = float(obs.dyn.v_tcp[:3] @ self.axis_in)
-        self._f_axial = -float(obs.wrench_ext[:3] @ self.axis_in)  # F_ext against insertion, N
-        F_r = float(self.impedance.wrench[:3] @ self.axis_in)  # eq. 8: the robot's force on the object, N
+        # on Python floats: six numpy calls on 3-vectors cost ≈ 1 µs more, at 1 kHz
+        ax, ay, az = self._axis_l
+        hx, hy, hz = self._p_hole_l
+        px, py, pz = obs.dyn.p_tcp.tolist()
+        rx, ry, rz = px - hx, py - hy, pz - hz
+        self._depth = rx * ax + ry * ay + rz * az
+        self._rel2 = rx * rx + ry * ry + rz * rz
+        vx, vy, vz = obs.dyn.v_tcp.tolist()[:3]
+        self._speed = vx * ax + vy * ay + vz * az
+        fx, fy, fz = obs.wrench_ext.tolist()[:3]
+        self._f_axial = -(fx * ax + fy * ay + fz * az)  # F_ext against insertion, N
+        fx, fy, fz = self.impedance.wrench.tolist()[:3]
+        F_r = fx * ax + fy * ay + fz * az  # eq. 8: the robot's force on the object, N
         if self.estimator.state == ContactState.SEARCHING:  # only the search stop reads it
             self._push_f = self._push_filter.update(F_r)  # eq. 6
         if self.t_contact is not None:

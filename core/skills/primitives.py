@@ -54,6 +54,7 @@ class Approach(py_trees.behaviour.Behaviour):
         self.p0 = c.obs.dyn.p_tcp.copy()
         self.R0 = c.obs.dyn.R_tcp.copy()
         self.p1, self.R1 = c.approach_pose
+        self.dp = self.p1 - self.p0
         self.rot = pin.log3(self.R1 @ self.R0.T)
         dist = float(np.linalg.norm(self.p1 - self.p0))
         # mean speed v_approach; min-jerk peaks at 1.875× the mean
@@ -63,13 +64,14 @@ class Approach(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         c = self.ctx
         s = min_jerk((c.t - self.t_begin) / self.T)
-        c.p_d = self.p0 + s * (self.p1 - self.p0)
-        c.R_d = pin.exp3(s * self.rot) @ self.R0
+        c.p_d = self.p0 + s * self.dp
+        c.R_d = pin.exp3(s * self.rot).dot(self.R0)  # .dot: numpy's matmul costs twice as much per call
         c.twist_d = None
         if c.t - self.t_begin < self.T:
             return Status.RUNNING
         d = c.obs.dyn
-        if np.linalg.norm(d.p_tcp - self.p1) < self.tol and np.linalg.norm(d.v_tcp[:3]) < 0.02:
+        e, v = d.p_tcp - self.p1, d.v_tcp[:3]
+        if e.dot(e) < self.tol * self.tol and v.dot(v) < 0.02 * 0.02:  # np.linalg.norm: 2 µs each
             return Status.SUCCESS
         return Status.RUNNING
 
