@@ -1,0 +1,65 @@
+"""``reconcell bench skill``: how much faster than real time one insertion trial runs headless.
+
+The issue's goal: one insertion of object A runs ≥ 10× faster than real time in fast mode on one
+core. Each round runs the same trial with the behaviour tree and with the FSM baseline, back to
+back (``core.skills.runner.simulate``: the loop unpaced, as ``reconcell run`` does), so both see
+the same load; the figures are medians over the rounds because this machine is shared and its
+speed varies by ±10 % from one second to the next. The tick's cost split (Simulator.timing) is
+printed beside each. The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+from core.skills.runner import simulate
+
+#: a_rz = 0.5 N·m: with Table I's 3.228 N·m the simulated peg A jams (reports/bt-vs-fsm-table1.md)
+PARAMS = {"object": "A", "a_rz": 0.5}
+
+
+def _trial(method: str) -> tuple[float, dict[str, float], str]:
+    box = {}
+
+    def keep(sim, prog):
+        box["sim"] = sim
+
+    _, r = simulate("insertion", dict(PARAMS, method=method), on_tick=keep)
+    return r["real_time_factor"], box["sim"].timing.per_tick_us(), r["outcome"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="reconcell bench skill", description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=5, help="trials per method (default 5)")
+    a = ap.parse_args(argv)
+    if a.rounds < 1:
+        ap.error("--rounds must be at least 1")
+    rtf: dict[str, list[float]] = {"bt": [], "fsm": []}
+    split: dict[str, list[dict[str, float]]] = {"bt": [], "fsm": []}
+    t0 = time.perf_counter()
+    for _ in range(a.rounds):
+        for method in ("bt", "fsm"):
+            f, s, outcome = _trial(method)
+            if outcome != "succeeded":
+                print(f"warning: {method} trial {outcome}")
+            rtf[method].append(f)
+            split[method].append(s)
+    out = {}
+    for method in ("bt", "fsm"):
+        med = {k: statistics.median(s[k] for s in split[method]) for k in split[method][0]}
+        print(f"{method:4s} real-time factor median {statistics.median(rtf[method]):5.2f} "
+              f"(min {min(rtf[method]):5.2f}, max {max(rtf[method]):5.2f});  µs per tick: "
+              + ", ".join(f"{k} {v:.1f}" for k, v in med.items()))
+        out[f"insertion_{method}_rtf"] = round(statistics.median(rtf[method]), 2)
+        out[f"insertion_{method}_rtf_min"] = round(min(rtf[method]), 2)
+    out["rounds"] = a.rounds
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
