@@ -14,7 +14,7 @@ with the skill's defaults, and how often around them? Per object:
   The fixture stays at its nominal pose: the approach, hence where the peg first touches, is the
   same in every trial, so this checks the wiggle/push phase, not the hole search from the rim.
 
-Run: ``.venv/bin/python -m core.experiments.insertion_objects [--trials N] [--workers W]``.
+Run: ``reconcell experiment insertion-objects [--trials N] [--workers W]``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 
 from core.experiments import REPORTS_DIR
 from core.experiments.pool import run_trials
-from core.experiments.report import (clearance_md, dirty_paths, fmt, git_commit, settings_md, sim_settings,
+from core.experiments.report import (clearance_md, fmt, git_commit, provenance, settings_md, sim_settings,
                                      stats, wilson, write)
 from core.experiments.sampling import sample_table_i
 from core.experiments.trial import TrialSpec
@@ -77,14 +77,8 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def markdown(rows: list[dict], s: dict, n: int, workers: int, timing: dict, settings: dict) -> list[str]:
-    dirty = dirty_paths()
     L = ["# Insertion of objects A–D (A.1 Fig. 1, BT of Fig. 2), in simulation", "",
-         f"Command: `.venv/bin/python -m core.experiments.insertion_objects --trials {n} --workers {workers}` "
-         f"(seed {SEED}, fixed in core/experiments/insertion_objects.py; code at commit {git_commit()}"
-         + (f", **plus uncommitted changes in {', '.join(dirty)}** (other engineers' work in progress)" if dirty else "")
-         + ").",
-         f"Run time: {timing['sim_time_s']:.0f} s simulated in {timing['wall_time_s']:.0f} s wall on "
-         f"{timing['workers']} worker process(es) (2 shared cores).", "",
+         *provenance(NAME, n, workers, SEED, timing), "",
          "## Nominal runs", "",
          "Defaults of the skill (Table I, the object's defaults of core/skills/insertion_params.py); "
          "`nominal` has a_rz = 0.5 N·m, `table_i` Table I's 3.228 N·m.", "",
