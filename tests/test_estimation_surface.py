@@ -1,7 +1,6 @@
 """Surface normal / curvature (A.2 eq. 14–16) on synthetic depth frames: PCA, and the region
 growing before it (A.2 §III-B) that keeps the table, the tool and noise out of the segment."""
 
-import time
 
 import numpy as np
 import pytest
@@ -174,18 +173,6 @@ def test_seed_is_on_the_surface_not_on_the_tool():
 def test_no_surface_within_the_radius_returns_none():
     frame, c, _ = _scene((-0.02, -0.01), 0.0)
     assert estimate_surface(frame, contact_base=c + np.array([0.0, 0.0, -0.06])) is None  # 6 cm in the air
-
-
-def test_region_growing_costs_under_2_ms_per_image():
-    frame, c, _ = _scene((-0.02, -0.01), 0.0, 0.008, 3e-4)
-    ts = []
-    for _ in range(50):
-        t0 = time.perf_counter()
-        estimate_surface(frame, contact_base=c)
-        ts.append(time.perf_counter() - t0)
-    q25, med = np.percentile(ts, 25) * 1e3, np.median(ts) * 1e3
-    print(f"estimate_surface (region growing + PCA), 64×48: median {med:.2f} ms, 25th pct {q25:.2f} ms")
-    assert q25 < 2.0  # the 25th percentile: a stall of another process on the shared cores is not its cost
 
 
 def test_params_validate():

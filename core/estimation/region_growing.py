@@ -13,10 +13,11 @@ the two normals ≤ ``smooth_angle`` — and the region only
 grows on from pixels whose local curvature is ≤ ``curvature_max`` (smooth pixels are seeds,
 others only join). Geometry only: the segmentation image is never read.
 
-Cost of ``estimate_surface`` (region growing + PCA) per 64×48 frame on this VM (2 shared cores,
-load ≈ 2): median 0.8 ms on frames of the wiping run, 1.1–1.2 ms on the synthetic step + tool +
-noise frame of tests/test_estimation_surface.py (median of 50; budget 2 ms). Only the bounding
-box of the ball around the contact is processed (the whole image: ≈ 1.8–1.9 ms).
+Cost of ``estimate_surface`` (region growing + PCA) per 64×48 frame on this VM (2 shared cores):
+median 0.75–0.8 ms on frames of the wiping run (``reconcell bench skill``, beside 0.25 ms for the
+fixed patch), 1.1–1.2 ms on the synthetic step + tool + noise frame of
+tests/test_estimation_surface.py; budget 2 ms. Only the bounding box of the ball around the
+contact is processed (the whole image: ≈ 1.8–1.9 ms).
 """
 
 from __future__ import annotations
