@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 mujoco.set_mju_user_warning(lambda msg: log.warning("MuJoCo: %s", msg))
 
 _PERF = time.perf_counter
-_NO_STATE: dict[str, float] = {}
+_EMPTY: dict = {}  # shared by scenes without fixture state and ticks without program info; never written
 BRAKE_DAMPING = 300.0  # Nms/rad per joint while the robot is stopped
 
 
@@ -210,7 +210,7 @@ class Simulator:
         dyn = self.robot.compute(q, dq)
         return Observation(t=self.data.time, q=q, dq=dq, q_dq=q_dq, tau_measured=self._tau_view.copy(),
                            wrench_ext=self._wrench_ext(self._ft_xmat.reshape(3, 3)), dyn=dyn,
-                           fixture_state=self.fixture_state() if self._fixtures else _NO_STATE,
+                           fixture_state=self.fixture_state() if self._fixtures else _EMPTY,
                            depth=self._camera.latest)
 
     @property
@@ -232,7 +232,7 @@ class Simulator:
                 self._started = True
                 self.program.start(obs)
             tau = apply_limits(np.asarray(self.program.tick(obs), dtype=float), self.tau_cmd, self.dt)
-            info = self.program.info() if self._record else _NO_STATE
+            info = self.program.info() if self._record else _EMPTY
         except NonFiniteCommand as e:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
             tau, info = self._hold_now(obs), {}

@@ -179,6 +179,11 @@ class ConstrainedUFIC(TaskSpaceLaw):
         i["beta"] = beta
         return check_finite(tau, self.name)
 
+    @property
+    def rho_frc(self) -> float:
+        """ρ_frc of the last tick (eq. 23), without building the whole info dict."""
+        return self._i["rho_frc"]
+
     def info(self) -> dict[str, float]:
         i = dict(self._i)
         if self._model_args is not None:  # λ on τ_measured − g − c = τ_measured − nle

@@ -24,8 +24,8 @@ from pathlib import Path
 
 from core.experiments import REPORTS_DIR
 from core.experiments.pool import run_trials
-from core.experiments.report import (clearance_md, fmt, mcnemar_exact, provenance, settings_md,
-                                     sim_settings, stats, wilson, write)
+from core.experiments.report import (clearance_md, failure_counts, fmt, mcnemar_exact, provenance,
+                                     settings_md, sim_settings, stats, wilson, write)
 from core.experiments.sampling import TABLE_I, sample_table_i, table_i_sigma
 from core.experiments.trial import TrialSpec
 
@@ -63,10 +63,6 @@ def summarise(rows: list[dict], n: int) -> dict:
     out: dict = {}
     for m, d in by.items():
         ok = [r for r in d.values() if r["outcome"] == "succeeded"]
-        reasons: dict[str, int] = {}
-        for r in d.values():
-            if r["outcome"] != "succeeded":
-                reasons[r["failure_reason"]] = reasons.get(r["failure_reason"], 0) + 1
         lo, hi = wilson(len(ok), len(d))
         out[m] = {"trials": len(d), "succeeded": len(ok), "success_rate": len(ok) / max(len(d), 1),
                   "success_ci95": [lo, hi],
@@ -74,7 +70,7 @@ def summarise(rows: list[dict], n: int) -> dict:
                   "t_insert_completed": stats(r["t_exe"] - r["t_contact"] for r in ok
                                               if r.get("t_contact") is not None),
                   "max_force_filtered_completed": stats(r["max_force_filtered"] for r in ok),
-                  "failure_reasons": reasons}
+                  "failure_reasons": failure_counts(d.values())}
     s = {m: {i for i, r in by[m].items() if r["outcome"] == "succeeded"} for m in METHODS}
     idx = set(by["bt"]) & set(by["fsm"])
     both, only_bt, only_fsm = s["bt"] & s["fsm"], s["bt"] - s["fsm"], s["fsm"] - s["bt"]

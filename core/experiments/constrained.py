@@ -22,7 +22,8 @@ import numpy as np
 
 from core.experiments import REPORTS_DIR
 from core.experiments.pool import run_trials
-from core.experiments.report import fmt, provenance, settings_md, sim_settings, stats, wilson, write
+from core.experiments.report import (failure_counts, fmt, provenance, settings_md, sim_settings, stats,
+                                     wilson, write)
 from core.experiments.sampling import gaussian_samples, uniform_offsets
 from core.experiments.trial import TrialSpec
 
@@ -247,13 +248,9 @@ def _figures(task: Task, results: list[dict], out_dir: Path) -> list[str]:
 def _summary(rows: list[dict]) -> dict:
     rnd = [m for m in rows if m["label"] == "random"]
     ok = [m for m in rnd if m["outcome"] == "succeeded"]
-    reasons: dict[str, int] = {}
-    for m in rnd:
-        if m["outcome"] != "succeeded":
-            reasons[m["failure_reason"]] = reasons.get(m["failure_reason"], 0) + 1
     pushed = [m for m in rnd if m.get("push")]
     s = {"trials": len(rnd), "succeeded": len(ok), "success_rate": len(ok) / max(len(rnd), 1),
-         "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": reasons,
+         "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": failure_counts(rnd),
          "pushed_trials": len(pushed), "pushed_succeeded": sum(m["outcome"] == "succeeded" for m in pushed),
          "unpushed_trials": len(rnd) - len(pushed),
          "unpushed_succeeded": sum(m["outcome"] == "succeeded" for m in rnd if not m.get("push"))}

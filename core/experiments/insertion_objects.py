@@ -25,8 +25,8 @@ from pathlib import Path
 
 from core.experiments import REPORTS_DIR
 from core.experiments.pool import run_trials
-from core.experiments.report import (clearance_md, fmt, git_commit, provenance, settings_md, sim_settings,
-                                     stats, wilson, write)
+from core.experiments.report import (clearance_md, failure_counts, fmt, git_commit, provenance,
+                                     settings_md, sim_settings, stats, wilson, write)
 from core.experiments.sampling import sample_table_i
 from core.experiments.trial import TrialSpec
 
@@ -64,12 +64,8 @@ def summarise(rows: list[dict]) -> dict:
     for o in OBJECTS:
         rnd = [m for m in rows if m["label"] == f"{o}:random"]
         ok = [m for m in rnd if m["outcome"] == "succeeded"]
-        reasons: dict[str, int] = {}
-        for m in rnd:
-            if m["outcome"] != "succeeded":
-                reasons[str(m["failure_reason"])] = reasons.get(str(m["failure_reason"]), 0) + 1
         out[o] = {"trials": len(rnd), "succeeded": len(ok), "success_rate": len(ok) / max(len(rnd), 1),
-                  "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": reasons,
+                  "success_ci95": list(wilson(len(ok), len(rnd))), "failure_reasons": failure_counts(rnd),
                   "t_exe_succeeded": stats(m["t_exe"] for m in ok),
                   "max_force_filtered": stats(m["max_force_filtered"] for m in rnd),
                   "depth_failed_mm": [1e3 * m["depth"] for m in rnd if m["outcome"] != "succeeded"]}

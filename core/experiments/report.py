@@ -127,6 +127,15 @@ def mcnemar_exact(b: int, c: int) -> float:
     return min(1.0, 2 * p)
 
 
+def failure_counts(rows) -> dict[str, int]:
+    """{failure_reason: number of trials} over the rows that did not succeed, in first-seen order."""
+    out: dict[str, int] = {}
+    for r in rows:
+        if r["outcome"] != "succeeded":
+            out[str(r["failure_reason"])] = out.get(str(r["failure_reason"]), 0) + 1
+    return out
+
+
 def stats(x) -> dict:
     a = np.asarray([v for v in x if v is not None], dtype=float)
     if a.size == 0:

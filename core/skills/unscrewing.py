@@ -127,7 +127,6 @@ class UnscrewingSkill(ConstrainedSkill):
     def __init__(self, params: UnscrewingParams, record: bool = False):
         self.needs_reseat = False
         self.reengagements = 0  # re-seats that found the head again
-        self.disengagements = 0  # losses detected
         self.t_disengaged: list[float] = []  # s since start, one per loss
         self.axis_point: np.ndarray | None = None  # a point of the screw axis (first contact), base, m
         self.s_head = 0.0  # where the head last held the bit, along the tool axis (p · axis_in), m
@@ -141,6 +140,11 @@ class UnscrewingSkill(ConstrainedSkill):
         attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[seated, Unscrew(self)])
         task = py_trees.decorators.Retry("Re-engage", attempt, num_failures=p.max_reengagements + 1)
         super().__init__(params, screw_pose(), task, "unscrewing", record=record)
+
+    @property
+    def disengagements(self) -> int:
+        """Bit losses detected."""
+        return len(self.t_disengaged)
 
     def goal(self) -> float:
         return self.params.rise_goal
@@ -174,7 +178,7 @@ class UnscrewingSkill(ConstrainedSkill):
         p = self.params
         if self.t_engaged is None or self.t - self.t_engaged < p.engage_settle:
             return False  # the push is still building up after (re-)contact
-        f_cmd = self.cufic._i["rho_frc"] * self.f_d  # commanded push of the last tick, eq. 22–23
+        f_cmd = self.cufic.rho_frc * self.f_d  # commanded push of the last tick, eq. 22–23
         pushed = self.f_meas >= p.force_lost_ratio * f_cmd
         if self.plunge > p.plunge_max:
             return True
@@ -187,7 +191,6 @@ class UnscrewingSkill(ConstrainedSkill):
     def on_bit_lost(self) -> None:
         self.release()
         self.needs_reseat = True
-        self.disengagements += 1
         self.t_disengaged.append(self.t)
         self.tree_failure = BIT_DISENGAGED
 

@@ -83,18 +83,19 @@ class Align(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         c = self.ctx
-        self._hist.append((c.obs.t, c.obs.dyn.p_tcp.copy()))
+        self._hist.append((c.obs.t, c.obs.dyn.p_tcp))  # each tick's Dynamics holds its own copy
         f = c.obs.depth
         if not c.params.use_camera or f is None or f.t == self.frame_t or \
                 c.t - self.t_last < 1.0 / c.params.camera_rate_hz:
             return Status.RUNNING
         self.frame_t, self.t_last = f.t, c.t
+        contact = self.contact_at(f.t)
         if c.params.region_growing:
-            est = estimate_surface(f, contact_base=self.contact_at(f.t), params=self.rg)
+            est = estimate_surface(f, contact_base=contact, params=self.rg)
         else:  # the earlier fixed patch around the optical axis, for comparison
             est = estimate_surface_patch(f, radius=c.params.patch_radius)
         if est is not None:
-            c.surface_log.append((f.t, *self.contact_at(f.t), *est.normal_base, est.n_points, est.curvature))
+            c.surface_log.append((f.t, *contact, *est.normal_base, est.n_points, est.curvature))
             c.last_surface = est
             c.ufic.set_surface(est.normal_base, est.theta, est.curvature)
             c.theta, c.l_s = est.theta, est.curvature
