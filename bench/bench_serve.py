@@ -12,6 +12,8 @@ it) and sends 20 REST requests/s. Measured under that load:
   the server, measured in another subprocess just before (goal ≥ 0.8)
 * rest_p99_ms — 99th percentile REST latency (goal < 50)
 * ws_rate_hz — telemetry frames received per client and second, the slowest client (goal ≥ 28)
+* viewer_update_ms_p50 / _max — the 3D view's cost per scene update, read from ``/api/health``
+  every 0.5 s (the view updates at 30 Hz, so it must stay well under 33 ms)
 
 The last line printed is one JSON object with these figures.
 """
@@ -171,7 +173,12 @@ async def run(args) -> dict:
             s0 = (await _get(c, "/api/state"))["loop"]
             f0, l0, w0, c0 = list(load.frames), len(load.latencies), time.perf_counter(), _cpu_seconds(proc.pid)
             print(f"realtime under load ({args.duration:g} s) …", flush=True)
-            await asyncio.sleep(args.duration)
+            viewer_ms = []  # the 3D view's scene-update cost, sampled from /api/health
+            while time.perf_counter() - w0 < args.duration:
+                await asyncio.sleep(0.5)
+                ms = (await _get(c, "/api/health")).get("viewer_update_ms")
+                if ms:
+                    viewer_ms.append(ms)
             s1 = (await _get(c, "/api/state"))["loop"]
             w1, c1 = time.perf_counter(), _cpu_seconds(proc.pid)
             frames = np.array(load.frames) - np.array(f0)
@@ -210,6 +217,8 @@ async def run(args) -> dict:
         "rest_p99_ms": float(np.percentile(lat, 99)), "rest_p99_ms_realtime": float(np.percentile(lat_rt, 99)),
         "ws_clients": args.clients, "ws_rate_hz": float(ws_rates.min()) if len(ws_rates) else float("nan"),
         "ws_rate_hz_mean": float(ws_rates.mean()) if len(ws_rates) else float("nan"),
+        "viewer_update_ms_p50": float(np.median(viewer_ms)) if viewer_ms else float("nan"),
+        "viewer_update_ms_max": float(np.max(viewer_ms)) if viewer_ms else float("nan"),
         "viser_msgs": load.viser_msgs, "viser_kB": load.viser_bytes / 1e3,
         "errors": len(load.errors), "server_exit": rc,
     }
@@ -237,7 +246,9 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({k: res[k] for k in ("late_fraction", "fast_rtf_ratio", "rest_p99_ms", "ws_rate_hz")}
                      | {"duration_s": res["duration_s"], "late_fraction_headless": res["late_fraction_headless"],
                         "rtf_fast_headless": res["rtf_fast_headless"],
-                        "rtf_fast_loaded": res["rtf_fast_loaded"], "errors": res["errors"]}))
+                        "rtf_fast_loaded": res["rtf_fast_loaded"], "errors": res["errors"],
+                        "viewer_update_ms_p50": res["viewer_update_ms_p50"],
+                        "viewer_update_ms_max": res["viewer_update_ms_max"]}))
     return 0
 
 

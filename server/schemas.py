@@ -35,6 +35,8 @@ class HealthOut(BaseModel):
     t: float = Field(description="simulated time, s")
     auth_required: bool
     viewer_port: int | None
+    viewer_update_ms: float | None = Field(
+        None, description="wall-clock cost of the 3D view's last scene update, ms (none without a view)")
     active_run: int | None
 
 

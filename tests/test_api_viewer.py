@@ -25,7 +25,8 @@ def test_viewer_tracks_the_cell(tmp_path):
         v = srv.app.state.viewer
         assert c.get("/api/health").json()["viewer_port"] == settings.viser_port
         _wait(lambda: v.update_ms > 0)
-        assert v.update_ms < 20  # measured ~1 ms; generous for a loaded CI machine
+        # its cost is a bench figure (reconcell bench serve: viewer_update_ms_*), not timed here
+        assert c.get("/api/health").json()["viewer_update_ms"] > 0
         poses = c.get("/api/state").json()["body_poses"]
         node = v._bodies["panda_link7"]
         assert np.allclose(node.position, poses["panda_link7"][:3], atol=5e-3)

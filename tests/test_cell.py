@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from core.cell import Cell, CellConfig, CommandError
+from core.cell.cell import REALTIME_LEAD
 from core.cell import commands as C
 from core.cell.sim import Simulator
 from models.workcell import SceneConfig
@@ -61,10 +62,31 @@ def _measured_rtf(mode: str, seconds: float = 1.0) -> float:
     return (s1 - s0) / (w1 - w0)
 
 
-def test_realtime_mode_keeps_wall_clock_pace():
-    # over 2 s: this VM stalls threads for up to ~50 ms, which a stale snapshot turns into an
-    # error of up to 2.5 % of the window
-    assert _measured_rtf("realtime", seconds=2.0) == pytest.approx(1.0, abs=0.05)
+def _track_realtime(cell: Cell, seconds: float) -> tuple[float, float]:
+    """Switch a paused cell to realtime and sample it for ``seconds``.
+
+    Returns the largest lead of sim time over wall time, s, and the final sim/wall ratio. The
+    anchor (wall, sim) is taken just before the switch and the loop anchors its schedule after
+    it, so ``sim - sim_0 <= wall - wall_0 + REALTIME_LEAD + dt`` must hold at every sample
+    whatever the machine's stalls: a catch-up after a stall only closes a lag, and a stale
+    snapshot only lowers the left side.
+    """
+    cell.step(1)
+    s0 = cell.snapshot().t
+    w0 = time.perf_counter()
+    cell.set_mode("realtime")
+    lead = -np.inf
+    while time.perf_counter() - w0 < seconds:
+        lead = max(lead, (cell.snapshot().t - s0) - (time.perf_counter() - w0))
+        time.sleep(0.005)
+    return lead, (cell.snapshot().t - s0) / (time.perf_counter() - w0)
+
+
+def test_realtime_mode_never_runs_ahead_and_keeps_up(cell):
+    lead, ratio = _track_realtime(cell, seconds=2.0)
+    assert lead <= REALTIME_LEAD + 2e-3, f"sim time ran {lead * 1e3:.1f} ms ahead of the wall clock"
+    # on average it keeps up: this VM stalls threads for up to ~50 ms, which the ratio absorbs
+    assert ratio == pytest.approx(1.0, abs=0.1)
 
 
 def test_fast_mode_runs_faster_than_real_time():
@@ -261,13 +283,13 @@ def test_a_reset_in_realtime_mode_keeps_the_pace():
     c = Cell(CellConfig(mode="realtime"))
     c.start()
     try:
-        time.sleep(1.5)
+        time.sleep(1.0)
         c.submit(C.Reset())
         time.sleep(0.3)
-        s0, w0 = c.snapshot(), time.perf_counter()
-        time.sleep(1.5)
-        s1, w1 = c.snapshot(), time.perf_counter()
+        assert c.snapshot().t < 0.6  # no sprint: 0.3 s after the reset, about 0.3 s of sim time
+        c.set_mode("paused")
+        lead, ratio = _track_realtime(c, seconds=1.5)
     finally:
         c.stop()
-    assert s0.t < 0.6  # no sprint: 0.3 s after the reset, about 0.3 s of sim time
-    assert (s1.t - s0.t) / (w1 - w0) == pytest.approx(1.0, abs=0.1)
+    assert lead <= REALTIME_LEAD + 2e-3, f"sim time ran {lead * 1e3:.1f} ms ahead of the wall clock"
+    assert ratio == pytest.approx(1.0, abs=0.1)

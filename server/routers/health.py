@@ -15,15 +15,16 @@ router = APIRouter(prefix="/api", tags=["cell"])
 
 @router.get("/health", response_model=HealthOut,
             responses={503: {"model": HealthOut, "description": "the 1 kHz loop is not running"}})
-async def health(response: Response, svc: CellService = Depends(service)):
+async def health(request: Request, response: Response, svc: CellService = Depends(service)):
     snap = svc.snapshot()
     alive = svc.cell_alive
-    viewer = svc.viewer_port
+    viewer = getattr(request.app.state, "viewer", None)
     if not alive:  # monitors and load balancers read the status code, not the body
         response.status_code = 503
     return HealthOut(status="ok" if alive else "degraded", cell_running=alive,
                      mode=str(snap.get("mode", getattr(svc.cell, "mode", "?"))), t=float(snap.get("t", 0.0)),
-                     auth_required=svc.settings.auth_required, viewer_port=viewer, active_run=svc.active_run)
+                     auth_required=svc.settings.auth_required, viewer_port=svc.viewer_port,
+                     viewer_update_ms=None if viewer is None else viewer.update_ms, active_run=svc.active_run)
 
 
 @router.get("/state", response_model=dict[str, Any],
