@@ -64,10 +64,15 @@ class RunCapture:
     def rate_hz(self) -> float:
         return 1.0 / (self.dt * self.stride)
 
-    def start_at(self, t_start: float) -> None:
-        """The loop reports when the program really started (s, sim time): drop earlier rows."""
-        self.t_start = t_start
-        keep = [{k: v[c["t"] >= t_start - self.dt / 2] for k, v in c.items()} for c in self._chunks]
+    def clip(self, t_start: float | None = None, t_end: float | None = None) -> None:
+        """Keep only rows in [``t_start``, ``t_end``] (s, sim time): the loop reports when the
+        program really started and ended, and a periodic harvest may already hold the hold
+        ticks that followed the end (the end event reaches the monitor up to ~0.1 s late)."""
+        if t_start is not None:
+            self.t_start = t_start
+        lo = -np.inf if t_start is None else t_start - self.dt / 2
+        hi = np.inf if t_end is None else t_end + self.dt / 2
+        keep = [{k: v[(c["t"] >= lo) & (c["t"] <= hi)] for k, v in c.items()} for c in self._chunks]
         self._chunks = [c for c in keep if len(c["t"])]
         self._rows = sum(len(c["t"]) for c in self._chunks)
 

@@ -456,8 +456,7 @@ class CellService:
         t_now = float(self.snapshot().get("t", 0.0))
         try:
             a.capture.harvest(self.cell.telemetry, t_now, t_end=t_end)
-            if t_start is not None:
-                a.capture.start_at(t_start)
+            a.capture.clip(t_start, t_end)
         except Exception:  # a failed harvest must not keep the run open forever
             log.exception("final telemetry harvest of run %s", a.run_id)
         arrays = a.capture.arrays()
