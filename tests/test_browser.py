@@ -95,8 +95,10 @@ def test_plots_do_not_slow_down_over_an_hour(page, srv):
     # cost what it cost at the start
     cost = page.evaluate("""() => {
         const p = window.reconcell.plots.force;
-        const time = (n) => { const t0 = performance.now();
+        // the best of 5 batches: a GC pause or a stalled VM slows a batch, never speeds one up
+        const batch = (n) => { const t0 = performance.now();
             for (let i = 0; i < n; i++) { p.dirty = true; p.draw(); } return (performance.now() - t0) / n; };
+        const time = (n) => Math.min(...Array.from({ length: 5 }, () => batch(n)));
         for (let i = 0; i < 300; i++) p.push(i / 30, [1, 2, 3, 4]);
         const first = time(20);
         for (let i = 300; i < 108000; i++) p.push(i / 30, [Math.sin(i), 2, 3, 4]);
