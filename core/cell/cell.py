@@ -35,6 +35,13 @@ log = logging.getLogger(__name__)
 Mode = Literal["realtime", "fast", "paused"]
 MODES = ("realtime", "fast", "paused")
 
+
+def check_mode(mode: str) -> str:
+    """``mode`` if it is one of MODES; else a CommandError (a ValueError) that lists them."""
+    if mode not in MODES:
+        raise C.CommandError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    return mode
+
 #: The busiest Python thread keeps the GIL for the switch interval (5 ms by default); the loop
 #: releases it in every mj_step, so with the default it would wait up to 5 ms per tick beside a
 #: busy thread. 0.2 ms bounds that wait well below a tick (measured: `reconcell bench loop`).
@@ -59,8 +66,7 @@ class CellConfig:
 class Cell:
     def __init__(self, config: CellConfig | None = None, telemetry: TelemetryBuffer | None = None):
         self.config = config or CellConfig()
-        if self.config.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.config.mode!r}")
+        check_mode(self.config.mode)
         self.telemetry = telemetry or TelemetryBuffer(self.config.options.telemetry_seconds,
                                                       self.config.scene.timestep)
         self._sim = Simulator(self.config.scene, self.config.options, self.telemetry)
@@ -109,9 +115,7 @@ class Cell:
         return self._mode
 
     def set_mode(self, mode: str) -> None:
-        if mode not in MODES:
-            raise C.CommandError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        self._mode = mode  # read by the loop at its next iteration
+        self._mode = check_mode(mode)  # read by the loop at its next iteration
         self._wake.set()
 
     def step(self, n: int, timeout: float = 60.0) -> Snapshot:

@@ -24,7 +24,7 @@ import time
 from multiprocessing import shared_memory
 
 from core.cell import commands as C
-from core.cell.cell import MODES, Cell, CellConfig
+from core.cell.cell import Cell, CellConfig, check_mode
 from core.cell.snapshot import Snapshot
 from core.cell.telemetry import TelemetryBuffer
 from models.workcell import SceneConfig
@@ -116,8 +116,7 @@ def _await_scene(cell: Cell, generation: int, timeout: float = 10.0) -> Snapshot
 class ProcessCell:
     def __init__(self, config: CellConfig | None = None, start_timeout: float = 120.0):
         self.config = config or CellConfig()
-        if self.config.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.config.mode!r}")
+        check_mode(self.config.mode)
         opts, dt = self.config.options, self.config.scene.timestep
         self._shm = shared_memory.SharedMemory(create=True, size=TelemetryBuffer.nbytes(opts.telemetry_seconds, dt))
         self.telemetry = TelemetryBuffer(opts.telemetry_seconds, dt, shm=self._shm)
@@ -189,9 +188,7 @@ class ProcessCell:
         return self._mode
 
     def set_mode(self, mode: str) -> None:
-        if mode not in MODES:
-            raise C.CommandError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-        self._request("mode", mode)
+        self._request("mode", check_mode(mode))
         self._mode = mode
 
     def step(self, n: int, timeout: float = 60.0) -> Snapshot:
