@@ -111,19 +111,17 @@ def _tick_costs(n: int, camera: CameraConfig, sensors: SensorConfig | None = Non
 
 
 def _sensor_cost(n: int = 5000, rounds: int = 5) -> float:
-    """Median µs of one SensorModel.sense call as the tick makes it (the sensor model's whole
-    per-tick work: exact joints in, sensed [q; q̇] written into the tick's array, F/T and τ
-    from the adjacent sensordata view)."""
+    """Median µs of one SensorModel.sense call (the sensor model's whole per-tick work, as its
+    own call: exact joints and [F/T; τ] in, a new sensed [q; q̇; F/T; τ] out; the tick makes the
+    same compiled call inside its observe kernel)."""
     from core.cell.sensors import SensorModel
     sm = SensorModel(SensorConfig(), 1e-3)
     q_true, dq_true, ft_tau = np.zeros(7), np.zeros(7), np.zeros(13)
-    q_dq = np.empty(14)
-    q, dq, ft, tau = q_dq[:7], q_dq[7:], ft_tau[:6], ft_tau[6:]
     times = []
     for _ in range(rounds):
         t0 = time.perf_counter()
         for _ in range(n):
-            sm.sense(q_true, dq_true, q, dq, ft, tau, ft_tau)
+            sm.sense(q_true, dq_true, ft_tau)
         times.append((time.perf_counter() - t0) / n * 1e6)
     return float(np.median(times))
 

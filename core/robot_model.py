@@ -12,12 +12,14 @@ friction the simulated robot has and the model lacks). The Simulator uses
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
+from core.jit import kernel
 from models import panda
 from models.workcell import TCP_SITE
 
@@ -41,10 +43,11 @@ class Dynamics:
     __slots__ = ("J_tcp", "p_tcp", "R_tcp", "v_tcp", "_robot", "_q", "_dq", "_M", "_nle", "_g")
 
     def __init__(self, robot: "RobotModel", q: np.ndarray, dq: np.ndarray, J_tcp: np.ndarray,
-                 p_tcp: np.ndarray, R_tcp: np.ndarray, v_tcp: np.ndarray):
+                 p_tcp: np.ndarray, R_tcp: np.ndarray, v_tcp: np.ndarray, g: np.ndarray | None = None):
         self._robot, self._q, self._dq = robot, q, dq
         self.J_tcp, self.p_tcp, self.R_tcp, self.v_tcp = J_tcp, p_tcp, R_tcp, v_tcp
-        self._M = self._nle = self._g = None
+        self._M = self._nle = None
+        self._g = g  # the loop's tick computes it with the kinematics (chain_kinematics_gravity)
 
     @property
     def M(self) -> np.ndarray:
@@ -154,19 +157,94 @@ class RobotModel:
         self.tool_mass = mass
         self.tool_com = com
         self.torque_limits = panda.TORQUE_LIMITS.copy()
+        self.chain = _chain_table(model, self.tcp_frame)  # the tick's kinematics (chain_kinematics_gravity)
 
     def compute(self, q: np.ndarray, dq: np.ndarray, copy: bool = True) -> Dynamics:
         """The dynamics at (q rad, dq rad/s): kinematics now, M/nle/g when first read (see
         :class:`Dynamics`). The lazy terms are computed from ``q``/``dq`` as given here, so they
-        are copied unless ``copy=False`` (the caller promises not to change them afterwards)."""
+        are copied unless ``copy=False`` (the caller promises not to change them afterwards).
+        The loop's tick computes the same with :func:`chain_kinematics_gravity` instead."""
         if copy:
             q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         m, d = self.model, self.data
         # FK and the TCP Jacobian in one call (it sets d.oMf[tcp] too): p and R are bit for bit
-        # those of computeAllTerms, J within round-off (≤ 3e-16; computeJointJacobians +
-        # getFrameJacobian, one binding call more, cost 1–3 µs more a tick)
+        # those of computeAllTerms, J within round-off (≤ 3e-16)
         J = pin.computeFrameJacobian(m, d, q, self.tcp_frame, pin.LOCAL_WORLD_ALIGNED)  # a new array
-        oMf = pin.updateFramePlacement(m, d, self.tcp_frame)  # returns d.oMf[tcp] (indexing it: +1 µs)
+        oMf = pin.updateFramePlacement(m, d, self.tcp_frame)  # returns d.oMf[tcp]
         # .translation returns a new array; .rotation a new Fortran-ordered one: copy to C order
-        return Dynamics(self, q, dq, J, oMf.translation, oMf.rotation.copy(),
-                        J.dot(dq))  # J.dot: 1 µs less than J @ dq
+        return Dynamics(self, q, dq, J, oMf.translation, oMf.rotation.copy(), J.dot(dq))
+
+
+def _chain_table(model: pin.Model, tcp_frame: int) -> np.ndarray:
+    """The kinematic chain as :func:`chain_kinematics_gravity` reads it, from pinocchio's model
+    (so the tool's mass as the model believes it, ModelMismatch): row j < 7 is joint j + 1's
+    placement in its parent [R (9, row-major), p (3)], its body's mass (kg) and centre of mass
+    (3, joint frame, m); row 7 the TCP's placement in joint 7 and the gravity vector (m/s²)."""
+    assert model.nq == 7 and list(model.parents)[1:] == list(range(7)), "a serial 7-joint chain"
+    assert all(model.joints[j].shortname() == "JointModelRZ" for j in range(1, 8)), "revolute z joints"
+    frame = model.frames[tcp_frame]
+    assert frame.parentJoint == 7
+    table = np.zeros((8, 16))
+    for j in range(7):
+        M, body = model.jointPlacements[j + 1], model.inertias[j + 1]
+        table[j, :9], table[j, 9:12] = M.rotation.reshape(-1), M.translation
+        table[j, 12], table[j, 13:16] = body.mass, body.lever
+    table[7, :9], table[7, 9:12] = frame.placement.rotation.reshape(-1), frame.placement.translation
+    table[7, 12:15] = model.gravity.linear
+    return table
+
+
+@kernel
+def chain_kinematics_gravity(q, chain, J, p, R, g):
+    """At joint angles ``q`` (7,) rad: the TCP position ``p`` (3,) m and orientation ``R`` (3, 3)
+    in base, its Jacobian ``J`` (6, 7) [linear; angular], base axes at the TCP point
+    (LOCAL_WORLD_ALIGNED), and the gravity torque ``g`` (7,) Nm — what pinocchio's
+    computeFrameJacobian, updateFramePlacement and computeGeneralizedGravity give (within
+    round-off: tests/test_tick_kernels.py), for the serial chain of revolute-z joints ``chain``
+    (:func:`_chain_table`).
+
+    Written here because the tick needs these 58 numbers every 1 ms: pinocchio gives them in
+    three binding calls and two attribute reads (≈ 3 µs, 6 beside mj_step); compiled into the
+    tick's one kernel they cost ≈ 0.3 µs. pinocchio stays the model (this reads its tables)
+    and gives M and nle. Gravity: g_j = −z_j · ((Σ_{i≥j} m_i c_i − p_j Σ_{i≥j} m_i) × g⃗), the
+    revolute joints' column of each body's centre-of-mass Jacobian."""
+    Rw = np.empty((7, 3, 3))  # joint frames in base
+    pw = np.empty((7, 3))
+    cw = np.empty((7, 3))  # centres of mass in base
+    Rp = np.eye(3)
+    pp = np.zeros(3)
+    for j in range(7):
+        row = chain[j]
+        for a in range(3):  # the joint's origin, then its rotated frame: parent · placement · Rz(q)
+            pw[j, a] = pp[a] + Rp[a, 0] * row[9] + Rp[a, 1] * row[10] + Rp[a, 2] * row[11]
+        c, s = math.cos(q[j]), math.sin(q[j])
+        for a in range(3):
+            m0 = Rp[a, 0] * row[0] + Rp[a, 1] * row[3] + Rp[a, 2] * row[6]
+            m1 = Rp[a, 0] * row[1] + Rp[a, 1] * row[4] + Rp[a, 2] * row[7]
+            m2 = Rp[a, 0] * row[2] + Rp[a, 1] * row[5] + Rp[a, 2] * row[8]
+            Rw[j, a, 0] = c * m0 + s * m1
+            Rw[j, a, 1] = c * m1 - s * m0
+            Rw[j, a, 2] = m2
+        for a in range(3):
+            cw[j, a] = pw[j, a] + Rw[j, a, 0] * row[13] + Rw[j, a, 1] * row[14] + Rw[j, a, 2] * row[15]
+        Rp = Rw[j]
+        pp = pw[j]
+    tcp = chain[7]
+    for a in range(3):
+        p[a] = pp[a] + Rp[a, 0] * tcp[9] + Rp[a, 1] * tcp[10] + Rp[a, 2] * tcp[11]
+        for b in range(3):
+            R[a, b] = Rp[a, 0] * tcp[b] + Rp[a, 1] * tcp[3 + b] + Rp[a, 2] * tcp[6 + b]
+    gx, gy, gz = tcp[12], tcp[13], tcp[14]
+    mass, mc0, mc1, mc2 = 0.0, 0.0, 0.0, 0.0
+    for j in range(6, -1, -1):
+        z0, z1, z2 = Rw[j, 0, 2], Rw[j, 1, 2], Rw[j, 2, 2]
+        r0, r1, r2 = p[0] - pw[j, 0], p[1] - pw[j, 1], p[2] - pw[j, 2]
+        J[0, j], J[1, j], J[2, j] = z1 * r2 - z2 * r1, z2 * r0 - z0 * r2, z0 * r1 - z1 * r0
+        J[3, j], J[4, j], J[5, j] = z0, z1, z2
+        m = chain[j, 12]
+        mass += m
+        mc0 += m * cw[j, 0]
+        mc1 += m * cw[j, 1]
+        mc2 += m * cw[j, 2]
+        d0, d1, d2 = mc0 - mass * pw[j, 0], mc1 - mass * pw[j, 1], mc2 - mass * pw[j, 2]
+        g[j] = -(z0 * (d1 * gz - d2 * gy) + z1 * (d2 * gx - d0 * gz) + z2 * (d0 * gy - d1 * gx))

@@ -135,18 +135,3 @@ def test_shared_memory_ring_starts_with_nan_info_columns():
     finally:
         shm.close()
         shm.unlink()
-
-
-@pytest.mark.parametrize("rate_hz", [1000.0, 250.0])
-def test_sensor_noise_on_the_joined_ft_tau_view_is_the_same(rate_hz):
-    from core.cell.sensors import SensorConfig, SensorModel
-
-    cfg = SensorConfig(ft_rate_hz=rate_hz, tau_rate_hz=rate_hz)
-    apart, joined = SensorModel(cfg, 1e-3), SensorModel(cfg, 1e-3)
-    rng = np.random.default_rng(2)
-    for _ in range(2500):  # past two noise blocks
-        q_dq, sd = rng.normal(size=14), rng.normal(size=13)
-        qa, qb = q_dq.copy(), q_dq.copy()
-        fa, ta = apart.joints_ft(qa, sd[:6], sd[6:])
-        fb, tb = joined.joints_ft(qb, sd[:6], sd[6:], sd)
-        assert np.array_equal(qa, qb) and np.array_equal(fa, fb) and np.array_equal(ta, tb)

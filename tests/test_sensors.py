@@ -72,7 +72,7 @@ def test_ft_bias_walks_like_a_random_walk():
     for seed in range(20):
         sm = SensorModel(cfg.with_seed(seed), 1e-3)
         for _ in range(4000):
-            sm.joints_ft(np.zeros(14), np.zeros(6), np.zeros(7))
+            sm.sense(np.zeros(7), np.zeros(7), np.zeros(13))
         finals.append(sm.ft_bias[:3])
     spread = np.array(finals).std()
     expect = cfg.ft_force_walk * math.sqrt(4.0)  # σ after 4 s
@@ -81,7 +81,7 @@ def test_ft_bias_walks_like_a_random_walk():
 
 def test_sample_and_hold_below_the_loop_rate():
     sm = SensorModel(SensorConfig(ft_rate_hz=250.0), 1e-3)
-    out = [sm.joints_ft(np.zeros(14), np.zeros(6), np.zeros(7))[0].copy() for _ in range(12)]
+    out = [sm.sense(np.zeros(7), np.zeros(7), np.zeros(13))[14:20] for _ in range(12)]
     changes = sum(not np.array_equal(out[i], out[i - 1]) for i in range(1, 12))
     assert changes == 2  # new samples at ticks 4 and 8 only
 

@@ -7,7 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.jit import kernel
 from models.panda import TORQUE_LIMITS, VELOCITY_LIMITS
+
+UNSTABLE = ("simulator instability: MuJoCo met a non-finite or huge qpos/qvel/qacc and reset the "
+            "state")
 
 
 @dataclass(frozen=True)
@@ -28,6 +32,25 @@ class InstabilityGuard:
 
     def reset(self):
         self._sat_ticks = 0
+
+    def check_tick(self, qpos: np.ndarray, qvel: np.ndarray, qvel_arm: np.ndarray, warnings: np.ndarray,
+                   tau: np.ndarray, dt: float, v_tcp: np.ndarray, command: bool = True) -> str | None:
+        """The loop's checks after a step, in one: :meth:`check_state`, MuJoCo's own warnings
+        (``warnings``: its bad qpos/qvel/qacc counters), and with ``command`` :meth:`check_command`
+        on the applied ``tau`` (Nm) and the TCP twist ``v_tcp``. Reason to stop, else None.
+
+        One compiled call decides that all is well, the usual case; otherwise the checks are
+        made one by one, as each alone would."""
+        if _all_well(qvel_arm, self._inv_vmax, warnings, tau, self._inv_tau_sat, v_tcp, self._max_speed_sq):
+            if command:
+                self._sat_ticks = 0
+            return None
+        reason = self.check_state(qpos, qvel, qvel_arm)
+        if reason is None and any(warnings.tolist()):
+            reason = UNSTABLE
+        if reason is None and command:
+            reason = self.check_command(tau, dt, v_tcp)
+        return reason
 
     def check_state(self, qpos: np.ndarray, qvel: np.ndarray, qvel_arm: np.ndarray | None = None) -> str | None:
         """Reason to stop for a non-finite or exploding state, else None. ``qvel_arm``: ``qvel[:7]``
@@ -63,3 +86,26 @@ class InstabilityGuard:
         if sp > self._max_speed_sq:
             return f"TCP speed {sp ** 0.5:.2f} m/s exceeds {self.cfg.max_tcp_speed:.2f} m/s"
         return None
+
+
+@kernel
+def _all_well(qvel_arm, inv_vmax, warnings, tau, inv_tau_sat, v_tcp, max_speed_sq):
+    """True when no check can fire: Σ (q̇_i / q̇_max,i)² ≤ 1 (False for NaN), no MuJoCo warning,
+    Σ (τ_i / τ_sat,i)² < 1 (no joint can be at its limit) and the TCP speed within bounds. The
+    fast paths of check_state and check_command, so False only says "look closer"."""
+    acc = 0.0
+    for j in range(7):
+        a = qvel_arm[j] * inv_vmax[j]
+        acc += a * a
+    if not acc <= 1.0:
+        return False
+    for j in range(warnings.shape[0]):
+        if warnings[j] != 0:
+            return False
+    acc = 0.0
+    for j in range(7):
+        a = tau[j] * inv_tau_sat[j]
+        acc += a * a
+    if acc >= 1.0:
+        return False
+    return v_tcp[0] * v_tcp[0] + v_tcp[1] * v_tcp[1] + v_tcp[2] * v_tcp[2] <= max_speed_sq

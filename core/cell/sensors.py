@@ -63,8 +63,9 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from core.jit import kernel
+
 LOOP_RATE_HZ = 1000.0
-_mul, _rint, _add = np.multiply, np.rint, np.add  # module globals: no np. attribute lookup a tick
 BLOCK = 1000  # ticks of noise drawn at once
 
 
@@ -138,12 +139,33 @@ class SensorConfig:
         return self == SensorConfig.ideal().with_seed(self.seed)
 
 
+@kernel
+def sense_kernel(q_true, dq_true, ft_tau, noise, i, k, holds, q_res, held, out):
+    """Sensed [q; q̇; F/T; τ_J] into ``out`` (27,) from the exact q, q̇ (7,) and [F/T; τ_J] (13,):
+    q to the encoder's step (``q_res`` = [step, 1/step], step 0: exact), q̇ + white noise, F/T and
+    τ_J + noise (the F/T bias folded in) sampled when tick ``k`` is a multiple of their hold
+    (``holds`` = [ft, τ] in ticks) and held in ``held`` (13,) in between. ``noise``: the block's
+    (BLOCK, 27) draws, row ``i`` this tick's. The numpy operations this replaced, one by one."""
+    step, inv = q_res[0], q_res[1]
+    for j in range(7):
+        out[j] = np.rint(q_true[j] * inv) * step if step > 0.0 else q_true[j]
+        out[7 + j] = dq_true[j] + noise[i, 7 + j]
+    if k % holds[0] == 0:
+        for j in range(6):
+            held[j] = ft_tau[j] + noise[i, 14 + j]
+    if k % holds[1] == 0:
+        for j in range(6, 13):
+            held[j] = ft_tau[j] + noise[i, 14 + j]
+    for j in range(13):
+        out[14 + j] = held[j]
+
+
 class SensorModel:
     """Applies a :class:`SensorConfig` to the simulator's exact signals, one tick at a time.
 
-    ``joints_ft(q_dq, ft_s, tau)`` is called once per tick (1 kHz); ``depth(...)`` once per
-    camera frame. Frames: ``ft_s`` is [f; m] in the F/T site frame (the sensor's own), so the
-    noise and bias are the sensor's and turn with it."""
+    ``sense(q, dq, ft_tau)`` is called once per tick (1 kHz); ``depth(...)`` once per camera
+    frame. Frames: the F/T part of ``ft_tau`` is [f; m] in the F/T site frame (the sensor's own),
+    so the noise and bias are the sensor's and turn with it."""
 
     def __init__(self, cfg: SensorConfig, dt: float):
         self.cfg = c = cfg
@@ -155,17 +177,13 @@ class SensorModel:
                                       [c.ft_torque_noise] * 3, [c.tau_noise] * 7))
         self._walk = np.array([c.ft_force_walk] * 3 + [c.ft_torque_walk] * 3) * math.sqrt(dt)
         self._bias = self._rng.normal(size=6) * np.array([c.ft_force_bias] * 3 + [c.ft_torque_bias] * 3)
-        self._ft_hold = max(1, round(1.0 / (c.ft_rate_hz * dt)))
-        self._tau_hold = max(1, round(1.0 / (c.tau_rate_hz * dt)))
-        self._q_step = c.q_resolution
-        # as (7,) arrays: numpy converts a Python float operand anew at every call (≈ 0.3 µs
-        # each); multiplying by the array is the same product
-        self._q_step7 = np.full(7, c.q_resolution)
-        self._q_inv7 = np.full(7, 1.0 / c.q_resolution if c.q_resolution > 0 else 0.0)
+        self._holds = np.array([max(1, round(1.0 / (c.ft_rate_hz * dt))),
+                                max(1, round(1.0 / (c.tau_rate_hz * dt)))], dtype=np.int64)
+        step = c.q_resolution
+        self._q_res = np.array([step, 1.0 / step if step > 0 else 0.0])
         self._i = BLOCK
         self._k = 0  # ticks since start, for sample-and-hold
-        self._ft_last = np.zeros(6)
-        self._tau_last = np.zeros(7)
+        self._held = np.zeros(13)  # [F/T; τ_J] as last sampled
         self._bias_block = np.zeros((BLOCK, 6))
 
     def _refill(self) -> None:
@@ -177,12 +195,7 @@ class SensorModel:
         noise[:, 14:20] += self._bias_block
         # columns 0–6 (q: no white noise, only steps) are drawn and not used: the stream of
         # numbers stays the one earlier runs drew
-        # one row view per tick, made here once per block: a list index in the tick instead of a
-        # 2-D array index (which builds a view every call)
-        self._dq_block = list(np.ascontiguousarray(noise[:, 7:14]))
-        self._ft_block = list(np.ascontiguousarray(noise[:, 14:20]))
-        self._tau_block = list(np.ascontiguousarray(noise[:, 20:]))
-        self._ft_tau_block = list(np.ascontiguousarray(noise[:, 14:]))
+        self._noise = noise
         self._i = 0
 
     @property
@@ -190,23 +203,10 @@ class SensorModel:
         """F/T bias [f (N); m (Nm)] of the last tick read, sensor frame."""
         return self._bias_block[self._i - 1] if self._k else self._bias
 
-    def joints_ft(self, q_dq: np.ndarray, ft_s: np.ndarray, tau: np.ndarray,
-                  ft_tau: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Sensed [q; q̇] (written into ``q_dq`` in place), F/T [f; m] in the sensor frame and joint
-        torques (new arrays). ≈ 10 numpy calls a tick: the noise is drawn per block. ``ft_tau``:
-        optionally [ft_s; tau] as one (13,) array (the simulator's sensordata has them adjacent);
-        with both sensors at one rate the noise is then added in one call (0.2 µs less), the
-        same numbers."""
-        return self.sense(q_dq[:7], q_dq[7:], q_dq[:7], q_dq[7:], ft_s, tau, ft_tau)
-
-    def sense(self, q_true: np.ndarray, dq_true: np.ndarray, q: np.ndarray, dq: np.ndarray,
-              ft_s: np.ndarray, tau: np.ndarray, ft_tau: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`joints_ft` with the sensed joints written into ``q`` and ``dq`` (7,) from the
-        exact ``q_true`` and ``dq_true`` (which may be the same arrays): the loop reads MjData's
-        qpos/qvel views straight into its [q; q̇] this way, no copy of them first (the same
-        numbers as joints_ft on that copy; q's encoder step may leave −0.0 where joints_ft's
-        + 0.0 gave 0.0)."""
+    def next_tick(self) -> tuple:
+        """The arguments after the exact signals of :func:`sense_kernel` for the next tick:
+        (noise block, its row, the tick count, holds, encoder step, held samples). The noise is
+        drawn per block, so a tick pays for an index."""
         i = self._i
         if i >= BLOCK:
             self._refill()
@@ -214,23 +214,17 @@ class SensorModel:
         self._i = i + 1
         k = self._k
         self._k = k + 1
-        if self._q_step > 0.0:  # positional out: a keyword out= costs more than the call itself
-            _mul(q_true, self._q_inv7, q)
-            _rint(q, q)  # what ndarray.round() does for 0 decimals
-            _mul(q, self._q_step7, q)
-        elif q is not q_true:
-            q[:] = q_true
-        _add(dq_true, self._dq_block[i], dq)  # dq's white noise (q has none)
-        if ft_tau is not None and self._ft_hold == self._tau_hold:
-            if k % self._ft_hold == 0:
-                last = ft_tau + self._ft_tau_block[i]
-                self._ft_last, self._tau_last = last[:6], last[6:]
-            return self._ft_last, self._tau_last
-        if k % self._ft_hold == 0:
-            self._ft_last = ft_s + self._ft_block[i]
-        if k % self._tau_hold == 0:
-            self._tau_last = tau + self._tau_block[i]
-        return self._ft_last, self._tau_last
+        return self._noise, i, k, self._holds, self._q_res, self._held
+
+    def sense(self, q_true: np.ndarray, dq_true: np.ndarray, ft_tau_true: np.ndarray) -> np.ndarray:
+        """One tick: sensed [q; q̇; F/T; τ_J] (27,), a new array, from the exact joint angles
+        ``q_true`` (7,) rad, velocities ``dq_true`` (7,) rad/s and ``ft_tau_true`` (13,)
+        [f_s (N); m_s (Nm); τ_J (Nm)] (the simulator's sensordata has them adjacent). The loop
+        calls :func:`sense_kernel` inside its own kernel with :meth:`next_tick`'s arguments."""
+        out = np.empty(27)
+        sense_kernel(q_true, dq_true, ft_tau_true, *self.next_tick(), out)
+        return out
+
 
     # ---- depth --------------------------------------------------------------------------------
     def record_frame_rng(self) -> np.random.Generator:
@@ -343,3 +337,9 @@ def describe_sensing(sensors: SensorConfig | None = None, mismatch=None, per_tri
               f"{fr:g} × the identified Panda terms ({min(mm.joint_friction):.3g}–{max(mm.joint_friction):.3g} N·m"
               + (", the default residual, models/CONTACT.md §8)" if abs(fr - JOINT_FRICTION_DEFAULT) < 1e-9 else ")")))
     return f"Sensing: {sens}; {mis}. Skills decide on these sensed signals only; true values judge them."
+
+
+def exact_tick_args() -> tuple:
+    """:meth:`SensorModel.next_tick`'s arguments for exact sensing (no noise, no steps, no hold):
+    :func:`sense_kernel` then copies the signals."""
+    return np.zeros((1, 27)), 0, 0, np.ones(2, dtype=np.int64), np.zeros(2), np.zeros(13)

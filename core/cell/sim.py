@@ -21,13 +21,14 @@ import numpy as np
 
 from core.cell.camera import CameraConfig, RayCamera
 from core.cell.guard import GuardConfig, InstabilityGuard
-from core.cell.sensors import SensorConfig, SensorModel
+from core.cell.sensors import SensorConfig, SensorModel, exact_tick_args, sense_kernel
 from core.cell.telemetry import TelemetryBuffer
 from core.control.base import Program
 from core.control.joint_hold import JointHold, JointHoldParams
 from core.control.limits import NonFiniteCommand, apply_limits
 from core.observation import DepthFrame, Observation
-from core.robot_model import ModelMismatch, RobotModel
+from core.jit import kernel
+from core.robot_model import Dynamics, ModelMismatch, RobotModel, chain_kinematics_gravity
 from models.fixtures import FIXTURES, FixtureRuntime
 from models.workcell import FT_SITE, SceneConfig, build_workcell
 
@@ -121,10 +122,9 @@ class Simulator:
         # the F/T site and the TCP share the flange's axes, so R_site = the model's R_tcp
         assert not m.site_quat[self._ft_site][1:].any() and not m.body_quat[tool][1:].any()
         self._ft_map = self._build_ft_map()
-        self._ft_x = np.zeros(9)  # _wrench_ext's input vector, reused every tick
-        self._ft_x_s, self._ft_x_w = self._ft_x[:6], self._ft_x[6:]
         sc = self.options.sensors
         self.sensors = None if sc.is_ideal else SensorModel(sc, self.dt)
+        self._exact_sensing = exact_tick_args()  # observe's sensing without a sensor model
         self._camera = RayCamera(m, self.options.camera, self.sensors)
         self._guard = InstabilityGuard(self.options.guard)
         self._pushes: list[_Push] = []
@@ -133,14 +133,11 @@ class Simulator:
         # (d.warning[i] alone costs 2 µs), and the tick reads these every 1 ms.
         self._qpos7, self._qvel7, self._ctrl7 = d.qpos[:7], d.qvel[:7], d.ctrl[:7]
         self._qpos, self._qvel = d.qpos, d.qvel
-        self._tau_view = d.sensordata[self._tau_adr:self._tau_adr + 7]
-        self._ft_view = d.sensordata[self._ft_force:self._ft_force + 6]
-        # [F/T; τ_J] as one view when adjacent (they are in every scene): one noise add a tick
-        self._ft_tau_view = (d.sensordata[self._ft_force:self._ft_force + 13]
-                             if self._tau_adr == self._ft_force + 6 else None)
+        # [F/T; τ_J] as one view (the workcell declares the sensors in that order)
+        assert self._tau_adr == self._ft_force + 6, "joint torque sensors must follow the F/T sensor"
+        self._ft_tau_view = d.sensordata[self._ft_force:self._ft_force + 13]
         # MuJoCo silently resets the state when it meets a bad qpos/qvel/qacc; these say it did.
-        # Their counters are adjacent in MjData's warning array: one view, read with one tolist()
-        # (0.1 µs a tick; three MjWarningStat.number reads took 0.25).
+        # Their counters are adjacent in MjData's warning array: one view, read by the guard.
         bad = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                 mujoco.mjtWarning.mjWARN_BADQACC)]
         assert bad == list(range(bad[0], bad[0] + 3))
@@ -216,24 +213,6 @@ class Simulator:
             self.set_program(JointHold(q_hold=q))
 
     # ---- sensing ------------------------------------------------------------------------------
-    def _wrench_ext(self, ft_s: np.ndarray, R_site: np.ndarray) -> np.ndarray:
-        """Environment's wrench on the tool at the TCP, base axes, from the wrist F/T sensor.
-
-        MuJoCo's force/torque sensor gives the wrench the flange exerts on the tool (site frame
-        ``_s``). At rest without contact it balances the tool's weight w; the contact wrench is
-        what is left: f_ext = w_s − f_s, m_ext,tcp = −m_s + c × w_s − r_tcp × f_ext (c: tool
-        centre of mass, r_tcp: TCP, both constant in the site frame), i.e. one constant 6×9 map.
-        w and c are the model's (ModelMismatch), as a real robot's load compensation uses its
-        configured load. The tool's inertial forces are not removed (≲ 0.3 N in the skills).
-        ``ft_s``: the sensed [f_s; m_s].
-        """
-        # .dot, not @: on these small arrays numpy's matmul costs twice as much per call. x is
-        # filled in place (0.3 µs less than np.concatenate); the result is a new array.
-        x = self._ft_x  # [f_s; m_s; Rᵀ w]
-        self._ft_x_s[...] = ft_s  # into a view made once: 0.8k instructions less than x[:6] = ft_s
-        self._tool_weight.dot(R_site, self._ft_x_w)  # into x[6:] (the method: np.dot(out=) dispatches in Python)
-        return self._ft_map.dot(x).reshape(2, 3).dot(R_site.T).reshape(-1)
-
     def _build_ft_map(self) -> np.ndarray:
         m = self.model
         c = self.robot.tool_com - m.site_pos[self._ft_site]
@@ -258,21 +237,18 @@ class Simulator:
 
     def observe(self) -> Observation:
         """What the robot senses now: encoders, joint torques and wrist F/T through the sensor
-        model, the dynamics of the controllers' model at the sensed state."""
-        if self.sensors is not None:  # the sensor model writes the sensed q, q̇ into q_dq's views
-            q_dq = np.empty(14)
-            q, dq = q_dq[:7], q_dq[7:]
-            ft, tau = self.sensors.sense(self._qpos7, self._qvel7, q, dq, self._ft_view, self._tau_view,
-                                         self._ft_tau_view)
-        else:
-            q_dq = np.concatenate((self._qpos7, self._qvel7))  # one copy; q and dq are views of it
-            q, dq = q_dq[:7], q_dq[7:]
-            ft, tau = self._ft_view, self._tau_view.copy()
-        dyn = self.robot.compute(q, dq, copy=False)  # q_dq is this tick's own, never written again
+        model, the dynamics of the controllers' model at the sensed state (one compiled call)."""
+        sm = self.sensors
+        sensing = self._exact_sensing if sm is None else sm.next_tick()
+        s, J, p, R = np.empty(27), np.empty((6, 7)), np.empty(3), np.empty((3, 3))
+        v, g, wrench = np.empty(6), np.empty(7), np.empty(6)
+        _observe(self._qpos7, self._qvel7, self._ft_tau_view, *sensing, self.robot.chain, self._ft_map,
+                 self._tool_weight, s, J, p, R, v, g, wrench)
+        q, dq = s[:7], s[7:14]  # s, [q; q̇; F/T; τ_J], is this tick's own, never written again
         # positional, in Observation's field order: the dataclass's __init__ takes keywords 0.45 µs slower
-        return Observation(self.data.time, q, dq, tau, self._wrench_ext(ft, dyn.R_tcp), dyn,
+        return Observation(self.data.time, q, dq, s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g),
                            self.fixture_state() if self._fixtures_stateful else _EMPTY,
-                           self._camera.latest, q_dq)
+                           self._camera.latest, s[:14])
 
     @property
     def depth(self):
@@ -317,12 +293,8 @@ class Simulator:
             fx.pre_step(d)
         mujoco.mj_step(m, d)
         t3 = _PERF()
-        reason = self._guard.check_state(self._qpos, self._qvel, self._qvel7)
-        if reason is None and any(self._warnings.tolist()):
-            reason = ("simulator instability: MuJoCo met a non-finite or huge qpos/qvel/qacc and "
-                      "reset the state")
-        if reason is None and self.fault is None:
-            reason = self._guard.check_command(tau, self.dt, obs.dyn.v_tcp)
+        reason = self._guard.check_tick(self._qpos, self._qvel, self._qvel7, self._warnings, tau, self.dt,
+                                        obs.dyn.v_tcp, command=self.fault is None)
         if reason is not None and self.fault is None:
             self.stop(reason, frozen="non-finite" in reason)
         if self._camera.enabled:  # no stream requested: not even the call
@@ -371,3 +343,48 @@ class Simulator:
             if until is not None and until(obs):
                 break
         return obs
+
+
+@kernel
+def _observe(qpos, qvel, ft_tau, noise, i, k, holds, q_res, held, chain, ft_map, w_tool,
+             s, J, p, R, v, g, wrench):
+    """One tick's observation, written into the arrays after ``w_tool``: the sensed signals ``s``
+    (core.cell.sensors.sense_kernel), the model's TCP kinematics and gravity torque at the sensed
+    q (core.robot_model.chain_kinematics_gravity), the TCP twist v = J q̇ (sums left to right)
+    and the contact wrench (:func:`_contact_wrench`)."""
+    sense_kernel(qpos, qvel, ft_tau, noise, i, k, holds, q_res, held, s)
+    chain_kinematics_gravity(s[:7], chain, J, p, R, g)
+    for r in range(6):
+        acc = 0.0
+        for c in range(7):
+            acc += J[r, c] * s[7 + c]
+        v[r] = acc
+    _contact_wrench(s[14:20], R, ft_map, w_tool, wrench)
+
+
+@kernel
+def _contact_wrench(ft_s, R, ft_map, w_tool, wrench):
+    """The environment's wrench on the tool at the TCP, base axes, from the wrist F/T sensor.
+
+    MuJoCo's force/torque sensor gives the wrench the flange exerts on the tool (site frame
+    ``_s``; ``ft_s`` the sensed [f_s; m_s]). At rest without contact it balances the tool's
+    weight w (``w_tool``, base axes, N). The contact wrench is what is left: f_ext = w_s − f_s,
+    m_ext,tcp = −m_s + c × w_s − r_tcp × f_ext (c: tool centre of mass, r_tcp: TCP, both constant
+    in the site frame): one constant 6×9 map ``ft_map`` of x = [f_s; m_s; Rᵀ w], then turned into
+    base axes by ``R`` (the F/T site and the TCP share the flange's axes). w and c are the
+    model's (ModelMismatch), as a real robot's load compensation uses its configured load. The
+    tool's inertial forces are not removed (≲ 0.3 N in the skills)."""
+    x = np.empty(9)
+    for k in range(6):
+        x[k] = ft_s[k]
+    for c in range(3):
+        x[6 + c] = w_tool[0] * R[0, c] + w_tool[1] * R[1, c] + w_tool[2] * R[2, c]
+    y = np.empty(6)
+    for r in range(6):
+        acc = 0.0
+        for c in range(9):
+            acc += ft_map[r, c] * x[c]
+        y[r] = acc
+    for b in range(2):
+        for r in range(3):
+            wrench[3 * b + r] = R[r, 0] * y[3 * b] + R[r, 1] * y[3 * b + 1] + R[r, 2] * y[3 * b + 2]

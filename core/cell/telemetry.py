@@ -10,6 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from core.jit import kernel
+
 #: Column layout: name -> width. Program info keys listed in INFO_FIELDS are recorded when a
 #: program reports them (NaN otherwise).
 CORE_FIELDS: tuple[tuple[str, int], ...] = (
@@ -47,10 +49,9 @@ COLUMNS, WIDTH = _layout()
 #: the fields a reader gets, in order (quat_tcp, not R_tcp)
 FIELDS: tuple[str, ...] = tuple(name for name, _ in CORE_FIELDS) + INFO_FIELDS
 _INFO_START = COLUMNS[INFO_FIELDS[0]].start
-# write_tick's slices: q and dq are adjacent, so the loop's [q; q̇] goes in as one piece
-_T = COLUMNS["t"].start
-_Q_DQ = slice(COLUMNS["q"].start, COLUMNS["dq"].stop)
-_TAU, _P, _V, _W, _R = (COLUMNS[k] for k in ("tau", "p_tcp", "v_tcp", "wrench_ext", "R_tcp"))
+# _write_row's first columns (compile-time constants): q and dq are adjacent, so the loop's
+# [q; q̇] goes in as one piece
+_T, _Q_DQ, _TAU, _P, _V, _W, _R = (COLUMNS[k].start for k in ("t", "q", "tau", "p_tcp", "v_tcp", "wrench_ext", "R_tcp"))
 assert COLUMNS["dq"].start == COLUMNS["q"].stop
 _HIDDEN = frozenset(stored for stored, _ in STORED_AS.values())  # stored, not a field of its own
 
@@ -84,6 +85,26 @@ def mat2quat(R: np.ndarray) -> np.ndarray:
     q[scale] *= (1 / norm[scale])[:, None]
     q[tiny] = (1.0, 0.0, 0.0, 0.0)
     return q
+
+
+@kernel
+def _write_row(buf, i, t, q_dq, tau, p, v, w, R):
+    """Row ``i`` of the ring ``buf`` ← t, [q; q̇] (14,), τ (7,), p_tcp (3,), v_tcp (6,),
+    wrench_ext (6,), R_tcp (3, 3) row-major; the info columns are the caller's."""
+    row = buf[i]
+    row[_T] = t
+    for j in range(14):
+        row[_Q_DQ + j] = q_dq[j]
+    for j in range(7):
+        row[_TAU + j] = tau[j]
+    for j in range(3):
+        row[_P + j] = p[j]
+    for j in range(6):
+        row[_V + j] = v[j]
+        row[_W + j] = w[j]
+    for r in range(3):
+        for c in range(3):
+            row[_R + 3 * r + c] = R[r, c]
 
 
 class TelemetryBuffer:
@@ -123,22 +144,14 @@ class TelemetryBuffer:
 
     def write_tick(self, t: float, q_dq: np.ndarray, tau: np.ndarray, p_tcp: np.ndarray, v_tcp: np.ndarray,
                    wrench_ext: np.ndarray, R_tcp: np.ndarray, info: dict) -> None:
-        """The loop's row, field by field straight into the ring (0.8 µs a tick less than
-        concatenating a row first and copying it in): ``q_dq`` (14,) [q; q̇], ``R_tcp`` (3, 3)
-        C-ordered, read back as quat_tcp."""
+        """The loop's row, field by field straight into the ring (one compiled call): ``q_dq``
+        (14,) [q; q̇], ``R_tcp`` (3, 3), read back as quat_tcp."""
         n = self._n
         i = n % self.capacity
-        row = self._buf[i]
-        row[_T] = t
-        row[_Q_DQ] = q_dq
-        row[_TAU] = tau
-        row[_P] = p_tcp
-        row[_V] = v_tcp
-        row[_W] = wrench_ext
-        row[_R] = R_tcp.reshape(-1)
-        self._finish(n, i, row, info)
+        _write_row(self._buf, i, t, q_dq, tau, p_tcp, v_tcp, wrench_ext, R_tcp)
+        self._finish(n, i, info)
 
-    def _finish(self, n: int, i: int, row: np.ndarray, info: dict) -> None:
+    def _finish(self, n: int, i: int, info: dict) -> None:
         """Write row ``i``'s INFO_FIELDS and publish it (the count goes up once the row is whole)."""
         if info:
             vals = self._info
@@ -147,10 +160,10 @@ class TelemetryBuffer:
                 v = info.get(name)
                 if v is not None:
                     vals[k] = v
-            row[_INFO_START:] = vals
+            self._buf[i, _INFO_START:] = vals
             self._row_info[i] = 1
         elif self._row_info[i]:
-            row[_INFO_START:] = np.nan
+            self._buf[i, _INFO_START:] = np.nan
             self._row_info[i] = 0
         self._n = n + 1
         self._meta[0] = n + 1
@@ -186,7 +199,7 @@ class TelemetryBuffer:
         out = {}
         for name in names:
             if name == "quat_tcp":
-                out[name] = mat2quat(rows[:, _R])
+                out[name] = mat2quat(rows[:, COLUMNS["R_tcp"]])
                 continue
             if name not in COLUMNS or name in _HIDDEN:
                 raise KeyError(f"unknown telemetry field {name!r}; known: {', '.join(FIELDS)}")

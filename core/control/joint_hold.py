@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.jit import kernel
 from core.observation import Observation
 
 
@@ -36,15 +37,17 @@ class JointHold:
     name: str = "hold"
 
     def __post_init__(self):
-        self._K = np.array(self.params.stiffness)
-        self._D = np.array(self.params.damping)
+        self._K = np.array(self.params.stiffness, dtype=float)
+        self._D = np.array(self.params.damping, dtype=float)
 
     def start(self, obs: Observation) -> None:
-        if self.q_hold is None:
-            self.q_hold = obs.q.copy()
+        # a float array of its own: the compiled law takes no list, and a caller's array may change
+        self.q_hold = obs.q.copy() if self.q_hold is None else np.array(self.q_hold, dtype=float)
 
     def tick(self, obs: Observation) -> np.ndarray:
-        return obs.dyn.g + self._K * (self.q_hold - obs.q) - self._D * obs.dq
+        tau = np.empty(7)
+        _hold_law(obs.dyn.g, self._K, self._D, self.q_hold, obs.q, obs.dq, tau)
+        return tau
 
     def status(self) -> str:
         return "running"
@@ -57,3 +60,10 @@ class JointHold:
 
     def on_input(self, payload: dict) -> None:
         pass
+
+
+@kernel
+def _hold_law(g, K, D, q_hold, q, dq, tau):
+    """``tau`` ← g + K (q_hold − q) − D q̇, Nm: the numpy expression's operations in its order."""
+    for j in range(7):
+        tau[j] = g[j] + K[j] * (q_hold[j] - q[j]) - D[j] * dq[j]

@@ -17,11 +17,8 @@ import functools
 import math
 
 import numpy as np
-# The ufunc np.clip ends in, called directly: min(max(x, lo), hi) in one call, the same numbers as
-# np.minimum(np.maximum(...)) for finite x. The two limits took four calls that way (≈ 1 µs a
-# tick more); np.clip's Python wrapper costs more than it saves.
-from numpy._core.umath import clip as _clip
 
+from core.jit import kernel
 from models.panda import TORQUE_LIMITS, TORQUE_RATE_LIMITS
 
 #: Largest contact force, N, and moment, Nm, a force target may ask of the tool. The Panda's
@@ -33,7 +30,6 @@ MAX_CONTACT_FORCE = 60.0
 MAX_CONTACT_MOMENT = 10.0
 
 _TAU_MAX = TORQUE_LIMITS.astype(float)
-_TAU_MIN = -_TAU_MAX
 
 
 class ControllerError(RuntimeError):
@@ -68,17 +64,33 @@ def _rate_step(dt: float) -> np.ndarray:
 
 
 def apply_limits(tau: np.ndarray, tau_prev: np.ndarray | None, dt: float) -> np.ndarray:
-    """Joint torque command (7,), Nm → the command the Panda accepts.
+    """Joint torque command (7,), Nm → the command the Panda accepts (a new array).
 
     ``tau_prev`` is the command applied on the previous tick (None on the first tick: only the
     magnitude limit applies); ``dt`` the tick, s. Raises :class:`NonFiniteCommand` on NaN/inf.
     """
-    if not is_finite(tau):
+    out = np.empty(7)
+    has_prev = tau_prev is not None
+    if not _limit(tau, tau_prev if has_prev else _TAU_MAX, _rate_step(dt), has_prev, _TAU_MAX, out):
         raise NonFiniteCommand(f"non-finite torque command {np.asarray(tau).tolist()}")
-    if tau_prev is not None:
-        step = _rate_step(dt)
-        tau = _clip(tau, tau_prev - step, tau_prev + step)
-    return _clip(tau, _TAU_MIN, _TAU_MAX)
+    return out
+
+
+@kernel
+def _limit(tau, tau_prev, step, has_prev, tau_max, out):
+    """``out`` ← ``tau`` within ``tau_prev`` ± ``step`` (if ``has_prev``), then within ±``tau_max``;
+    False (and ``out`` untouched) if ``tau`` is not finite. min(max(x, lo), hi): np.clip's numbers."""
+    acc = 0.0
+    for j in range(7):
+        acc += tau[j]
+    if not math.isfinite(acc):  # NaN stays NaN in the sum; ±inf makes it ±inf or NaN
+        return False
+    for j in range(7):
+        x = tau[j]
+        if has_prev:
+            x = min(max(x, tau_prev[j] - step[j]), tau_prev[j] + step[j])
+        out[j] = min(max(x, -tau_max[j]), tau_max[j])
+    return True
 
 
 def clamp_norm(v: np.ndarray, limit: float) -> np.ndarray:
