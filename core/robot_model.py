@@ -31,12 +31,11 @@ class Dynamics:
     base, m; ``R_tcp`` (3, 3) TCP orientation in base; ``v_tcp`` (6,) TCP twist [v; w] in base,
     m/s and rad/s: computed with the object (the loop's guard and telemetry read them every tick).
     ``M`` (7, 7) joint-space inertia incl. armature, kg m^2; ``nle`` (7,) C(q, dq) dq + g(q), Nm;
-    ``g`` (7,) gravity torque, Nm: each computed on first read, at this object's (q, dq), and
-    kept. A joint hold reads only g, the Cartesian laws read M once per 10 ticks (TaskSpace's
-    refresh). Measured (one call, min of 400 × 100): the old eager computeAllTerms path 6.0 µs;
-    now kinematics 2.2 µs, + g 3.1 µs, + g, nle and M 5.3 µs. M, nle and g differ from
-    computeAllTerms' by round-off (≤ 4e-14 on random states), J by ≤ 3e-16; p and R are bit for
-    bit the same.
+    ``g`` (7,) gravity torque, Nm: each computed by pinocchio on first read, at this object's
+    (q, dq), and kept — except ``g`` in the loop's observations, which its tick computes with the
+    kinematics (:func:`chain_kinematics_gravity`, pinocchio's numbers within round-off). A joint
+    hold reads only g, the Cartesian laws read M once per 10 ticks (TaskSpace's refresh). M, nle
+    and g differ from computeAllTerms' by round-off (≤ 4e-14 on random states), J by ≤ 3e-16.
     The lazy terms use the RobotModel's one pinocchio Data as scratch: read them in the thread
     that owns the robot (the loop's), as every program, guard and recorder does."""
 

@@ -77,13 +77,13 @@ def test_sense_is_the_numpy_sensor_model(rate_hz):
     held = np.zeros(13)
     for k in range(2500):  # past two noise blocks
         q, dq, ft_tau = rng.normal(size=7), rng.normal(size=7), rng.normal(size=13)
+        row = sm.noise[k % BLOCK].copy()  # this tick's draws (the block is replaced after its last)
         out = sm.sense(q, dq, ft_tau)
-        row = sm._noise[k % BLOCK]
         assert np.array_equal(out[:7], np.rint(q * (1 / cfg.q_resolution)) * cfg.q_resolution)
         assert np.array_equal(out[7:14], dq + row[7:14])
-        if k % sm._holds[0] == 0:
+        if k % 4 ** (rate_hz < 1000) == 0:  # F/T held 4 ticks at 250 Hz
             held[:6] = ft_tau[:6] + row[14:20]
-        if k % sm._holds[1] == 0:
+        if k % (2 * 4 ** (rate_hz < 1000)) == 0:  # τ_J at half the F/T's rate
             held[6:] = ft_tau[6:] + row[20:]
         assert np.array_equal(out[14:], held)
 

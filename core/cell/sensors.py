@@ -139,25 +139,35 @@ class SensorConfig:
         return self == SensorConfig.ideal().with_seed(self.seed)
 
 
+#: SensorModel.state's layout: the noise block's next row, ticks read so far, the F/T and τ_J
+#: holds (ticks), the encoder step (rad, 0: exact) and its inverse, then [F/T; τ_J] (13,) as
+#: last sampled. One float array, so that the tick passes one argument for all of it.
+_ROW, _TICKS, _HOLD_FT, _HOLD_TAU, _STEP, _INV, _HELD = range(7)
+
+
 @kernel
-def sense_kernel(q_true, dq_true, ft_tau, noise, i, k, holds, q_res, held, out):
+def sense_kernel(q_true, dq_true, ft_tau, noise, state, out):
     """Sensed [q; q̇; F/T; τ_J] into ``out`` (27,) from the exact q, q̇ (7,) and [F/T; τ_J] (13,):
-    q to the encoder's step (``q_res`` = [step, 1/step], step 0: exact), q̇ + white noise, F/T and
-    τ_J + noise (the F/T bias folded in) sampled when tick ``k`` is a multiple of their hold
-    (``holds`` = [ft, τ] in ticks) and held in ``held`` (13,) in between. ``noise``: the block's
-    (BLOCK, 27) draws, row ``i`` this tick's. The numpy operations this replaced, one by one."""
-    step, inv = q_res[0], q_res[1]
+    q to the encoder's step, q̇ + white noise, F/T and τ_J + noise (the F/T bias folded in)
+    sampled when the tick count is a multiple of their hold and held in between. ``noise``: the
+    block's (BLOCK, 27) draws; ``state``: see _ROW. True when the block is used up (the caller
+    draws the next before the next tick). The numpy operations this replaced, one by one."""
+    i, k = int(state[_ROW]), state[_TICKS]
+    step, inv = state[_STEP], state[_INV]
     for j in range(7):
         out[j] = np.rint(q_true[j] * inv) * step if step > 0.0 else q_true[j]
         out[7 + j] = dq_true[j] + noise[i, 7 + j]
-    if k % holds[0] == 0:
+    if k % state[_HOLD_FT] == 0.0:
         for j in range(6):
-            held[j] = ft_tau[j] + noise[i, 14 + j]
-    if k % holds[1] == 0:
+            state[_HELD + j] = ft_tau[j] + noise[i, 14 + j]
+    if k % state[_HOLD_TAU] == 0.0:
         for j in range(6, 13):
-            held[j] = ft_tau[j] + noise[i, 14 + j]
+            state[_HELD + j] = ft_tau[j] + noise[i, 14 + j]
     for j in range(13):
-        out[14 + j] = held[j]
+        out[14 + j] = state[_HELD + j]
+    state[_ROW] = i + 1
+    state[_TICKS] = k + 1.0
+    return i + 1 >= noise.shape[0]
 
 
 class SensorModel:
@@ -165,7 +175,9 @@ class SensorModel:
 
     ``sense(q, dq, ft_tau)`` is called once per tick (1 kHz); ``depth(...)`` once per camera
     frame. Frames: the F/T part of ``ft_tau`` is [f; m] in the F/T site frame (the sensor's own),
-    so the noise and bias are the sensor's and turn with it."""
+    so the noise and bias are the sensor's and turn with it. The loop calls
+    :func:`sense_kernel` inside its own kernel with ``noise`` and ``state``, and :meth:`refill`
+    when it says so."""
 
     def __init__(self, cfg: SensorConfig, dt: float):
         self.cfg = c = cfg
@@ -177,54 +189,46 @@ class SensorModel:
                                       [c.ft_torque_noise] * 3, [c.tau_noise] * 7))
         self._walk = np.array([c.ft_force_walk] * 3 + [c.ft_torque_walk] * 3) * math.sqrt(dt)
         self._bias = self._rng.normal(size=6) * np.array([c.ft_force_bias] * 3 + [c.ft_torque_bias] * 3)
-        self._holds = np.array([max(1, round(1.0 / (c.ft_rate_hz * dt))),
-                                max(1, round(1.0 / (c.tau_rate_hz * dt)))], dtype=np.int64)
+        self._exact = c.is_ideal  # every draw would be scaled by 0: none is drawn
         step = c.q_resolution
-        self._q_res = np.array([step, 1.0 / step if step > 0 else 0.0])
-        self._i = BLOCK
-        self._k = 0  # ticks since start, for sample-and-hold
-        self._held = np.zeros(13)  # [F/T; τ_J] as last sampled
-        self._bias_block = np.zeros((BLOCK, 6))
+        self.state = np.zeros(_HELD + 13)
+        self.state[[_HOLD_FT, _HOLD_TAU, _STEP, _INV]] = (max(1, round(1.0 / (c.ft_rate_hz * dt))),
+                                                          max(1, round(1.0 / (c.tau_rate_hz * dt))),
+                                                          step, 1.0 / step if step > 0 else 0.0)
+        self.noise = np.zeros((BLOCK, 27))
+        self.refill()
 
-    def _refill(self) -> None:
+    def refill(self) -> None:
         """Draw the next BLOCK ticks of noise; the F/T bias walk is folded into the F/T columns."""
-        noise = self._rng.normal(size=(BLOCK, 27)) * self._white
-        steps = self._rng.normal(size=(BLOCK, 6)) * self._walk
-        self._bias_block = self._bias + np.cumsum(steps, axis=0)
-        self._bias = self._bias_block[-1].copy()
-        noise[:, 14:20] += self._bias_block
-        # columns 0–6 (q: no white noise, only steps) are drawn and not used: the stream of
-        # numbers stays the one earlier runs drew
-        self._noise = noise
-        self._i = 0
+        self._prev_bias = self._bias
+        if self._exact:
+            self._bias_block = np.zeros((BLOCK, 6))
+        else:
+            noise = self._rng.normal(size=(BLOCK, 27)) * self._white
+            steps = self._rng.normal(size=(BLOCK, 6)) * self._walk
+            self._bias_block = self._bias + np.cumsum(steps, axis=0)
+            self._bias = self._bias_block[-1].copy()
+            noise[:, 14:20] += self._bias_block
+            # columns 0–6 (q: no white noise, only steps) are drawn and not used: the stream of
+            # numbers stays the one earlier runs drew
+            self.noise = noise
+        self.state[_ROW] = 0
 
     @property
     def ft_bias(self) -> np.ndarray:
-        """F/T bias [f (N); m (Nm)] of the last tick read, sensor frame."""
-        return self._bias_block[self._i - 1] if self._k else self._bias
-
-    def next_tick(self) -> tuple:
-        """The arguments after the exact signals of :func:`sense_kernel` for the next tick:
-        (noise block, its row, the tick count, holds, encoder step, held samples). The noise is
-        drawn per block, so a tick pays for an index."""
-        i = self._i
-        if i >= BLOCK:
-            self._refill()
-            i = 0
-        self._i = i + 1
-        k = self._k
-        self._k = k + 1
-        return self._noise, i, k, self._holds, self._q_res, self._held
+        """F/T bias [f (N); m (Nm)] of the last tick read (before the first: the initial
+        offset), sensor frame."""
+        i = int(self.state[_ROW])
+        return self._bias_block[i - 1] if i else self._prev_bias
 
     def sense(self, q_true: np.ndarray, dq_true: np.ndarray, ft_tau_true: np.ndarray) -> np.ndarray:
         """One tick: sensed [q; q̇; F/T; τ_J] (27,), a new array, from the exact joint angles
         ``q_true`` (7,) rad, velocities ``dq_true`` (7,) rad/s and ``ft_tau_true`` (13,)
-        [f_s (N); m_s (Nm); τ_J (Nm)] (the simulator's sensordata has them adjacent). The loop
-        calls :func:`sense_kernel` inside its own kernel with :meth:`next_tick`'s arguments."""
+        [f_s (N); m_s (Nm); τ_J (Nm)] (the simulator's sensordata has them adjacent)."""
         out = np.empty(27)
-        sense_kernel(q_true, dq_true, ft_tau_true, *self.next_tick(), out)
+        if sense_kernel(q_true, dq_true, ft_tau_true, self.noise, self.state, out):
+            self.refill()
         return out
-
 
     # ---- depth --------------------------------------------------------------------------------
     def record_frame_rng(self) -> np.random.Generator:
@@ -337,9 +341,3 @@ def describe_sensing(sensors: SensorConfig | None = None, mismatch=None, per_tri
               f"{fr:g} × the identified Panda terms ({min(mm.joint_friction):.3g}–{max(mm.joint_friction):.3g} N·m"
               + (", the default residual, models/CONTACT.md §8)" if abs(fr - JOINT_FRICTION_DEFAULT) < 1e-9 else ")")))
     return f"Sensing: {sens}; {mis}. Skills decide on these sensed signals only; true values judge them."
-
-
-def exact_tick_args() -> tuple:
-    """:meth:`SensorModel.next_tick`'s arguments for exact sensing (no noise, no steps, no hold):
-    :func:`sense_kernel` then copies the signals."""
-    return np.zeros((1, 27)), 0, 0, np.ones(2, dtype=np.int64), np.zeros(2), np.zeros(13)

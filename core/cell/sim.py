@@ -1,11 +1,12 @@
 """The simulator: one MjModel/MjData, stepped one 1 ms tick at a time, single-threaded.
 
-A tick is: observe (sensor model, Pinocchio dynamics, F/T) → program → limits → fixtures →
-mj_step → guard → camera → telemetry. What the program sees is the sensor model's output
-(core.cell.sensors) computed on the controllers' model (core.robot_model.ModelMismatch), never
-the simulator's exact state; ground truth (``fixture_state()``, ``data``) is for judging. :class:`core.cell.Cell` runs this in its background thread; tests,
-skills and experiments use it directly (that is "step-N"). Nothing outside this class touches
-the MjData it owns, except tests that read it.
+A tick is: observe (sensor model, the controllers' model's kinematics and gravity, F/T: one
+compiled kernel, core.jit) → program → limits → fixtures → mj_step → guard → camera →
+telemetry. What the program sees is the sensor model's output (core.cell.sensors) computed on
+the controllers' model (core.robot_model.ModelMismatch), never the simulator's exact state;
+ground truth (``fixture_state()``, ``data``) is for judging. :class:`core.cell.Cell` runs this
+in its background thread; tests, skills and experiments use it directly (that is "step-N").
+Nothing outside this class touches the MjData it owns, except tests that read it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from core.cell.camera import CameraConfig, RayCamera
 from core.cell.guard import GuardConfig, InstabilityGuard
-from core.cell.sensors import SensorConfig, SensorModel, exact_tick_args, sense_kernel
+from core.cell.sensors import SensorConfig, SensorModel, sense_kernel
 from core.cell.telemetry import TelemetryBuffer
 from core.control.base import Program
 from core.control.joint_hold import JointHold, JointHoldParams
@@ -43,9 +44,17 @@ _EMPTY: dict = {}  # shared by scenes without fixture state and ticks without pr
 BRAKE_DAMPING = 300.0  # Nms/rad per joint while the robot is stopped
 
 
-@dataclass(slots=True)  # slots: the tick updates five of these every 1 ms
+#: the phase split is timed on one tick in this many: timing every tick (six clock reads and five
+#: sums) cost ≈ 1 µs of a ≈ 50 µs tick. 17 is prime, so the sampled ticks meet every phase of
+#: the loop's periodic work (TaskSpace's 10-tick refresh, the 1000-tick noise block, a camera
+#: frame every 100 ticks) as often as the other ticks do.
+TIMING_EVERY = 17
+
+
+@dataclass(slots=True)
 class TickTiming:
-    """Accumulated wall time of each tick phase, s (the loop benchmark's split)."""
+    """Accumulated wall time of each tick phase over the ``sampled`` ticks, s (the loop
+    benchmark's and the dashboard's split); ``ticks`` counts every tick."""
 
     physics: float = 0.0
     dynamics: float = 0.0
@@ -53,9 +62,10 @@ class TickTiming:
     sensing: float = 0.0
     bookkeeping: float = 0.0
     ticks: int = 0
+    sampled: int = 0
 
     def per_tick_us(self) -> dict[str, float]:
-        n = max(self.ticks, 1)
+        n = max(self.sampled, 1)
         return {k: getattr(self, k) / n * 1e6 for k in ("physics", "dynamics", "control", "sensing",
                                                           "bookkeeping")}
 
@@ -124,7 +134,8 @@ class Simulator:
         self._ft_map = self._build_ft_map()
         sc = self.options.sensors
         self.sensors = None if sc.is_ideal else SensorModel(sc, self.dt)
-        self._exact_sensing = exact_tick_args()  # observe's sensing without a sensor model
+        # the joints, F/T and τ_J as observe reads them: exact (no noise drawn) when ideal
+        self._joint_sensors = self.sensors or SensorModel(sc, self.dt)
         self._camera = RayCamera(m, self.options.camera, self.sensors)
         self._guard = InstabilityGuard(self.options.guard)
         self._pushes: list[_Push] = []
@@ -238,12 +249,12 @@ class Simulator:
     def observe(self) -> Observation:
         """What the robot senses now: encoders, joint torques and wrist F/T through the sensor
         model, the dynamics of the controllers' model at the sensed state (one compiled call)."""
-        sm = self.sensors
-        sensing = self._exact_sensing if sm is None else sm.next_tick()
+        js = self._joint_sensors
         s, J, p, R = np.empty(27), np.empty((6, 7)), np.empty(3), np.empty((3, 3))
         v, g, wrench = np.empty(6), np.empty(7), np.empty(6)
-        _observe(self._qpos7, self._qvel7, self._ft_tau_view, *sensing, self.robot.chain, self._ft_map,
-                 self._tool_weight, s, J, p, R, v, g, wrench)
+        if _observe(self._qpos7, self._qvel7, self._ft_tau_view, js.noise, js.state, self.robot.chain,
+                    self._ft_map, self._tool_weight, s, J, p, R, v, g, wrench):
+            js.refill()
         q, dq = s[:7], s[7:14]  # s, [q; q̇; F/T; τ_J], is this tick's own, never written again
         # positional, in Observation's field order: the dataclass's __init__ takes keywords 0.45 µs slower
         return Observation(self.data.time, q, dq, s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g),
@@ -257,13 +268,16 @@ class Simulator:
     # ---- the tick -----------------------------------------------------------------------------
     def tick(self) -> Observation:
         m, d, tm = self.model, self.data, self.timing
-        t0 = _PERF()
+        timed = tm.ticks % TIMING_EVERY == 0
+        if timed:
+            t0 = _PERF()
         if self.fault is not None and self.fault.frozen:
             d.time += self.dt  # time goes on so the loop's pacing does; the state stays frozen
             tm.ticks += 1
             return self.last_obs
         obs = self.observe()
-        t1 = _PERF()
+        if timed:
+            t1 = _PERF()
         try:
             if not self._started:
                 self._started = True
@@ -285,32 +299,37 @@ class Simulator:
         if tau is None:
             return obs
         self.tau_cmd = tau
-        t2 = _PERF()
+        if timed:
+            t2 = _PERF()
         self._ctrl7[...] = tau  # [...]: 0.8k instructions less than [:] (callgrind)
         if self._pushes:
             self._apply_pushes()
         for fx in self._fixtures_stepped:
             fx.pre_step(d)
         mujoco.mj_step(m, d)
-        t3 = _PERF()
+        if timed:
+            t3 = _PERF()
         reason = self._guard.check_tick(self._qpos, self._qvel, self._qvel7, self._warnings, tau, self.dt,
                                         obs.dyn.v_tcp, command=self.fault is None)
         if reason is not None and self.fault is None:
             self.stop(reason, frozen="non-finite" in reason)
         if self._camera.enabled:  # no stream requested: not even the call
             self._camera.tick(m, d, d.time)
-        t4 = _PERF()
+        if timed:
+            t4 = _PERF()
         if self._record:
             dyn = obs.dyn
             self.telemetry.write_tick(obs.t, obs.q_dq, tau, dyn.p_tcp, dyn.v_tcp, obs.wrench_ext, dyn.R_tcp, info)
         self.last_obs = obs
         self.last_info = info
-        t5 = _PERF()
-        tm.dynamics += t1 - t0
-        tm.control += t2 - t1
-        tm.physics += t3 - t2
-        tm.sensing += t4 - t3
-        tm.bookkeeping += t5 - t4
+        if timed:
+            t5 = _PERF()
+            tm.dynamics += t1 - t0
+            tm.control += t2 - t1
+            tm.physics += t3 - t2
+            tm.sensing += t4 - t3
+            tm.bookkeeping += t5 - t4
+            tm.sampled += 1
         tm.ticks += 1
         return obs
 
@@ -346,13 +365,13 @@ class Simulator:
 
 
 @kernel
-def _observe(qpos, qvel, ft_tau, noise, i, k, holds, q_res, held, chain, ft_map, w_tool,
-             s, J, p, R, v, g, wrench):
+def _observe(qpos, qvel, ft_tau, noise, sensor_state, chain, ft_map, w_tool, s, J, p, R, v, g, wrench):
     """One tick's observation, written into the arrays after ``w_tool``: the sensed signals ``s``
     (core.cell.sensors.sense_kernel), the model's TCP kinematics and gravity torque at the sensed
     q (core.robot_model.chain_kinematics_gravity), the TCP twist v = J q̇ (sums left to right)
-    and the contact wrench (:func:`_contact_wrench`)."""
-    sense_kernel(qpos, qvel, ft_tau, noise, i, k, holds, q_res, held, s)
+    and the contact wrench (:func:`_contact_wrench`). True when the sensor model's noise block
+    is used up."""
+    refill = sense_kernel(qpos, qvel, ft_tau, noise, sensor_state, s)
     chain_kinematics_gravity(s[:7], chain, J, p, R, g)
     for r in range(6):
         acc = 0.0
@@ -360,6 +379,7 @@ def _observe(qpos, qvel, ft_tau, noise, i, k, holds, q_res, held, chain, ft_map,
             acc += J[r, c] * s[7 + c]
         v[r] = acc
     _contact_wrench(s[14:20], R, ft_map, w_tool, wrench)
+    return refill
 
 
 @kernel

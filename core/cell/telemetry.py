@@ -88,9 +88,10 @@ def mat2quat(R: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def _write_row(buf, i, t, q_dq, tau, p, v, w, R):
+def _write_row(buf, meta, i, count, t, q_dq, tau, p, v, w, R):
     """Row ``i`` of the ring ``buf`` ← t, [q; q̇] (14,), τ (7,), p_tcp (3,), v_tcp (6,),
-    wrench_ext (6,), R_tcp (3, 3) row-major; the info columns are the caller's."""
+    wrench_ext (6,), R_tcp (3, 3) row-major (the info columns are the caller's); then the
+    published row count ``meta[0]`` ← ``count``, once the row is whole."""
     row = buf[i]
     row[_T] = t
     for j in range(14):
@@ -105,6 +106,7 @@ def _write_row(buf, i, t, q_dq, tau, p, v, w, R):
     for r in range(3):
         for c in range(3):
             row[_R + 3 * r + c] = R[r, c]
+    meta[0] = count
 
 
 class TelemetryBuffer:
@@ -144,15 +146,11 @@ class TelemetryBuffer:
 
     def write_tick(self, t: float, q_dq: np.ndarray, tau: np.ndarray, p_tcp: np.ndarray, v_tcp: np.ndarray,
                    wrench_ext: np.ndarray, R_tcp: np.ndarray, info: dict) -> None:
-        """The loop's row, field by field straight into the ring (one compiled call): ``q_dq``
-        (14,) [q; q̇], ``R_tcp`` (3, 3), read back as quat_tcp."""
+        """The loop's row, field by field straight into the ring, and published (one compiled
+        call): ``q_dq`` (14,) [q; q̇], ``R_tcp`` (3, 3), read back as quat_tcp; ``info``: the
+        program's live values, of which INFO_FIELDS are kept."""
         n = self._n
         i = n % self.capacity
-        _write_row(self._buf, i, t, q_dq, tau, p_tcp, v_tcp, wrench_ext, R_tcp)
-        self._finish(n, i, info)
-
-    def _finish(self, n: int, i: int, info: dict) -> None:
-        """Write row ``i``'s INFO_FIELDS and publish it (the count goes up once the row is whole)."""
         if info:
             vals = self._info
             vals.fill(np.nan)
@@ -165,8 +163,8 @@ class TelemetryBuffer:
         elif self._row_info[i]:
             self._buf[i, _INFO_START:] = np.nan
             self._row_info[i] = 0
+        _write_row(self._buf, self._meta, i, n + 1, t, q_dq, tau, p_tcp, v_tcp, wrench_ext, R_tcp)
         self._n = n + 1
-        self._meta[0] = n + 1
 
     def clear(self) -> None:
         self._n = 0
