@@ -125,13 +125,19 @@ def test_mat2quat_is_mju_mat2quat_in_every_case():
 def test_shared_memory_ring_starts_with_nan_info_columns():
     from multiprocessing import shared_memory
 
-    shm = shared_memory.SharedMemory(create=True, size=TelemetryBuffer.nbytes(0.01, 1e-3, 0.002))
+    reader = TelemetryBuffer.create_shared(0.01, 1e-3, 0.002)  # new shared memory is zeros
+    writer_shm = shared_memory.SharedMemory(name=reader.shm.name)  # the writer attaches by name
     try:
-        tb = TelemetryBuffer(0.01, 1e-3, 0.002, shm=shm)  # the shared block starts as zeros
-        tb.write_tick(0.0, np.zeros(14), np.zeros(7), np.zeros(3), np.zeros(6), np.zeros(6), np.eye(3), {})
-        row = tb.last(1)
+        writer = TelemetryBuffer(0.01, 1e-3, 0.002, shm=writer_shm)
+        writer.write_tick(0.0, np.zeros(14), np.zeros(7), np.zeros(3), np.zeros(6), np.zeros(6), np.eye(3), {})
+        row = reader.last(1)
         assert all(np.isnan(row[f]).all() for f in INFO_FIELDS)
         assert row["quat_tcp"][0].tolist() == pytest.approx([1.0, 0.0, 0.0, 0.0])
+        for k in range(1, 3 * writer.capacity):  # info rows, then info-less ones over them
+            writer.write_tick(k * 1e-3, np.zeros(14), np.zeros(7), np.zeros(3), np.zeros(6), np.zeros(6), np.eye(3),
+                              {"rho_align": 0.5} if k < writer.capacity else {})
+        assert np.isnan(reader.last(reader.readable)["rho_align"]).all()
     finally:
-        shm.close()
-        shm.unlink()
+        writer_shm.close()
+        reader.shm.close()
+        reader.shm.unlink()

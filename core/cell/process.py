@@ -149,8 +149,8 @@ class ProcessCell:
         self.config = config or CellConfig()
         check_mode(self.config.mode)
         opts, dt = self.config.options, self.config.scene.timestep
-        self._shm = shared_memory.SharedMemory(create=True, size=TelemetryBuffer.nbytes(opts.telemetry_seconds, dt))
-        self.telemetry = TelemetryBuffer(opts.telemetry_seconds, dt, shm=self._shm)
+        self.telemetry = TelemetryBuffer.create_shared(opts.telemetry_seconds, dt)
+        self._shm = self.telemetry.shm
         ctx = mp.get_context("spawn")  # never fork a process that runs threads
         self._down, self._up = ctx.Queue(), ctx.Queue()
         main = threading.current_thread() is threading.main_thread()

@@ -128,8 +128,26 @@ class TelemetryBuffer:
         self._info = np.full(len(INFO_FIELDS), np.nan)
         # per ring row: 1 if its INFO_FIELDS may hold numbers, 0 if they are all NaN already. A row
         # without info is then NaN-filled only when it held some (0.3 µs a tick for programs that
-        # report none). All 1 at first: a shared-memory ring starts as zeros, not NaN.
-        self._row_info = bytearray(b"\x01") * self.capacity
+        # report none). All 0 at first: every ring starts NaN (a shared one: create_shared).
+        self._row_info = bytearray(self.capacity)
+
+    @classmethod
+    def create_shared(cls, seconds: float = 10.0, dt: float = 0.001, margin: float = 2.0) -> "TelemetryBuffer":
+        """A ring in new shared memory (``.shm``; the creator unlinks it), NaN-filled like a
+        ring of this process's, for a writer in another process to attach to with ``shm=``.
+        (New shared memory is zeros: a writer would otherwise leave 0.0 in the info columns of
+        rows without info — or pay a NaN fill every tick of the first lap to avoid it.)"""
+        from multiprocessing import shared_memory
+
+        shm = shared_memory.SharedMemory(create=True, size=cls.nbytes(seconds, dt, margin))
+        ring = cls(seconds, dt, margin, shm=shm)
+        ring._buf.fill(np.nan)
+        return ring
+
+    @property
+    def shm(self):
+        """The shared memory holding the ring (None: this process's own)."""
+        return self._shm
 
     @staticmethod
     def nbytes(seconds: float = 10.0, dt: float = 0.001, margin: float = 2.0) -> int:
