@@ -49,14 +49,10 @@ class Observation:
     t: float
     q: np.ndarray
     dq: np.ndarray
+    #: (14,) [q; q̇], of which ``q`` and ``dq`` are views (the null-space term reads it whole)
+    q_dq: np.ndarray
     tau_measured: np.ndarray
     wrench_ext: np.ndarray
     dyn: Dynamics
     fixture_state: Mapping[str, float] = field(default_factory=dict)
     depth: DepthFrame | None = None
-    #: (14,) [q; q̇], of which ``q`` and ``dq`` may be views (the null-space term reads it whole)
-    q_dq: np.ndarray | None = None
-
-    def __post_init__(self):
-        if self.q_dq is None:
-            self.q_dq = np.concatenate((self.q, self.dq))

@@ -26,11 +26,12 @@ from core.cell.sensors import SensorConfig, SensorModel, sense_kernel
 from core.cell.telemetry import TelemetryBuffer
 from core.control.base import Program
 from core.control.joint_hold import JointHold, JointHoldParams
-from core.control.limits import NonFiniteCommand, apply_limits
-from core.observation import DepthFrame, Observation
+from core.control.limits import NonFiniteCommand, apply_limits, limit_command
 from core.jit import kernel
+from core.observation import DepthFrame, Observation
 from core.robot_model import Dynamics, ModelMismatch, RobotModel, chain_kinematics_gravity
 from models.fixtures import FIXTURES, FixtureRuntime
+from models.panda import TORQUE_RATE_LIMITS
 from models.workcell import FT_SITE, SceneConfig, build_workcell
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,7 @@ class Simulator:
         self.model.dof_frictionloss[:7] = mm.joint_friction  # the simulated robot's, not the model's
         self.robot = RobotModel(self.model, mm)
         self.dt = float(self.model.opt.timestep)
+        self._rate_step = TORQUE_RATE_LIMITS * self.dt  # Nm a tick: the torque-rate limit's band
         self.telemetry = telemetry or TelemetryBuffer(self.options.telemetry_seconds, self.dt)
         self.timing = TickTiming()
         self._record = self.options.record_telemetry
@@ -257,9 +259,8 @@ class Simulator:
             js.refill()
         q, dq = s[:7], s[7:14]  # s, [q; q̇; F/T; τ_J], is this tick's own, never written again
         # positional, in Observation's field order: the dataclass's __init__ takes keywords 0.45 µs slower
-        return Observation(self.data.time, q, dq, s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g),
-                           self.fixture_state() if self._fixtures_stateful else _EMPTY,
-                           self._camera.latest, s[:14])
+        return Observation(self.data.time, q, dq, s[:14], s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g),
+                           self.fixture_state() if self._fixtures_stateful else _EMPTY, self._camera.latest)
 
     @property
     def depth(self):
@@ -285,7 +286,7 @@ class Simulator:
             tau = self.program.tick(obs)
             if type(tau) is not np.ndarray or tau.dtype is not _F64:  # asarray's own check costs 0.3 µs
                 tau = np.asarray(tau, dtype=float)
-            tau = apply_limits(tau, self.tau_cmd, self.dt)
+            tau = limit_command(tau, self.tau_cmd, self._rate_step)
             info = self.program.info() if self._record else _EMPTY
         except NonFiniteCommand as e:
             self.stop(f"{getattr(self.program, 'name', 'program')}: {e}")
@@ -310,7 +311,7 @@ class Simulator:
         if timed:
             t3 = _PERF()
         reason = self._guard.check_tick(self._qpos, self._qvel, self._qvel7, self._warnings, tau, self.dt,
-                                        obs.dyn.v_tcp, command=self.fault is None)
+                                        obs.dyn.v_tcp, self.fault is None)
         if reason is not None and self.fault is None:
             self.stop(reason, frozen="non-finite" in reason)
         if self._camera.enabled:  # no stream requested: not even the call

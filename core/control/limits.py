@@ -30,6 +30,7 @@ MAX_CONTACT_FORCE = 60.0
 MAX_CONTACT_MOMENT = 10.0
 
 _TAU_MAX = TORQUE_LIMITS.astype(float)
+_NO_RATE_LIMIT = np.full(7, np.inf)
 
 
 class ControllerError(RuntimeError):
@@ -69,16 +70,23 @@ def apply_limits(tau: np.ndarray, tau_prev: np.ndarray | None, dt: float) -> np.
     ``tau_prev`` is the command applied on the previous tick (None on the first tick: only the
     magnitude limit applies); ``dt`` the tick, s. Raises :class:`NonFiniteCommand` on NaN/inf.
     """
+    if tau_prev is None:  # the magnitude box alone: the rate band ±inf around any command
+        return limit_command(tau, _TAU_MAX, _NO_RATE_LIMIT)
+    return limit_command(tau, tau_prev, _rate_step(dt))
+
+
+def limit_command(tau: np.ndarray, tau_prev: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """:func:`apply_limits` with the rate step per tick ``step`` (7,) Nm given (the loop's is
+    fixed: TORQUE_RATE_LIMITS × dt)."""
     out = np.empty(7)
-    has_prev = tau_prev is not None
-    if not _limit(tau, tau_prev if has_prev else _TAU_MAX, _rate_step(dt), has_prev, _TAU_MAX, out):
+    if not _limit(tau, tau_prev, step, _TAU_MAX, out):
         raise NonFiniteCommand(f"non-finite torque command {np.asarray(tau).tolist()}")
     return out
 
 
 @kernel
-def _limit(tau, tau_prev, step, has_prev, tau_max, out):
-    """``out`` ← ``tau`` within ``tau_prev`` ± ``step`` (if ``has_prev``), then within ±``tau_max``;
+def _limit(tau, tau_prev, step, tau_max, out):
+    """``out`` ← ``tau`` within ``tau_prev`` ± ``step``, then within ±``tau_max``;
     False (and ``out`` untouched) if ``tau`` is not finite. min(max(x, lo), hi): np.clip's numbers."""
     acc = 0.0
     for j in range(7):
@@ -86,9 +94,7 @@ def _limit(tau, tau_prev, step, has_prev, tau_max, out):
     if not math.isfinite(acc):  # NaN stays NaN in the sum; ±inf makes it ±inf or NaN
         return False
     for j in range(7):
-        x = tau[j]
-        if has_prev:
-            x = min(max(x, tau_prev[j] - step[j]), tau_prev[j] + step[j])
+        x = min(max(tau[j], tau_prev[j] - step[j]), tau_prev[j] + step[j])
         out[j] = min(max(x, -tau_max[j]), tau_max[j])
     return True
 
