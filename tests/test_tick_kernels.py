@@ -134,3 +134,83 @@ def test_guard_in_one_call_decides_as_the_checks_one_by_one():
     qvel = np.zeros(20)
     qvel[2] = math.nan
     assert "non-finite" in InstabilityGuard().check_tick(qpos, qvel, qvel[:7], no_warnings, np.zeros(7), 1e-3, np.zeros(6))
+
+
+def test_rotation_log_is_pinocchios_log3():
+    from core.control.task_space import rotation_log
+    rng = np.random.default_rng(3)
+    out = np.empty(3)
+    axes = rng.normal(size=(400, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.concatenate((rng.uniform(0, math.pi, 300), [0.0, 1e-9, 1e-6, 1e-4, 2e-4],
+                             math.pi - np.array([1e-2, 2e-3, 1e-3, 5e-4, 1e-4]), rng.uniform(0, 1e-3, 90)))
+    for u, th in zip(axes, angles):
+        E = pin.exp3(th * u)
+        rotation_log(E, out, 0)
+        # acos loses digits as sin θ → 0 (near π): the tolerance follows the conditioning
+        tol = 1e-6 if th > math.pi - 1e-3 else 1e-12 * (1.0 + 1.0 / max(math.sin(th), 1e-3))
+        assert np.abs(out - pin.log3(E)).max() < tol, (th, out, pin.log3(E))
+
+
+def _impedance_reference(law, obs, p_d, R_d, twist, f_ee, w_base):
+    """A.1 eq. 2 written with numpy and pinocchio from the law's gains and refreshed terms."""
+    dyn = obs.dyn
+    R6 = np.zeros((6, 6))
+    R6[:3, :3] = R6[3:, 3:] = dyn.R_tcp
+    xt = np.concatenate((dyn.R_tcp.T @ (dyn.p_tcp - p_d), pin.log3(R_d.T @ dyn.R_tcp)))
+    xdt = R6.T @ (dyn.v_tcp - twist)
+    F = R6 @ (f_ee - law.K * xt - law.D * xdt) + w_base
+    N = law.ts.N
+    tau_null = N @ (law.null._k * (law.null.q_n - obs.q) - law.null._d * obs.dq)
+    return dyn.J_tcp.T @ F + dyn.nle + tau_null, F, xt
+
+
+def test_impedance_law_is_eq_2_in_numpy():
+    from core.control.impedance import CartesianImpedance
+    from core.control.limits import NonFiniteCommand
+    sim = Simulator(SceneConfig.for_task("insertion_A"), SimOptions())
+    law = CartesianImpedance()
+    rng = np.random.default_rng(5)
+    obs = sim.observe()
+    p0, R0 = obs.dyn.p_tcp.copy(), obs.dyn.R_tcp.copy()
+    sim.push("tool", np.array([8.0, -5.0, -12.0, 0.5, 0.0, 0.3]), 1.0)  # the hold gives way: q̇ ≠ 0
+    for k in range(60):
+        obs = sim.tick()
+        p_d = p0 + rng.normal(0, 0.01, 3)
+        R_d = pin.exp3(rng.normal(0, 0.2, 3)) @ R0
+        twist, f_ee, w_base = rng.normal(0, 0.1, 6), rng.normal(0, 5, 6), rng.normal(0, 5, 6)
+        tau = law.torque(obs, p_d, R_d, twist, wrench_ff_ee=f_ee.tolist() if k % 2 else f_ee, wrench_ff=w_base)
+        tau_ref, F_ref, xt_ref = _impedance_reference(law, obs, p_d, R_d, twist, f_ee, w_base)
+        assert np.abs(tau - tau_ref).max() < 1e-9 and np.abs(law.wrench - F_ref).max() < 1e-10
+        assert np.abs(np.array(law.error_ee) - xt_ref).max() < 1e-13
+    assert np.abs(tau_ref).max() > 1.0 and np.abs(law.ts.N - np.eye(7)).max() > 1e-3  # the posture term acts
+    assert np.abs(obs.dq).max() > 1e-3
+    # without F_ff, twist and base feed-forward the defaults are zeros
+    tau = law.torque(obs, p_d, R_d)
+    ref, _, _ = _impedance_reference(law, obs, p_d, R_d, np.zeros(6), np.zeros(6), np.zeros(6))
+    assert np.abs(tau - ref).max() < 1e-9
+    with pytest.raises(NonFiniteCommand, match="cartesian_impedance"):
+        law.torque(obs, p_d * np.nan, R_d)
+
+
+@pytest.mark.parametrize("projector", ["dynamic", "static"])
+def test_inertia_refresh_is_the_numpy_expressions(projector):
+    from core.control.task_space import TaskSpace
+    robot = RobotModel(build_workcell(SceneConfig(tool="peg_A")), ModelMismatch())
+    rng = np.random.default_rng(8)
+    ts = TaskSpace(1, projector)
+    for _ in range(50):
+        dyn = robot.compute(rng.uniform(-2.0, 2.0, 7), np.zeros(7))
+        N_before = ts.N
+        ts.refresh_inertia(dyn)
+        J, M = dyn.J_tcp, dyn.M
+        R6 = np.zeros((6, 6))
+        R6[:3, :3] = R6[3:, 3:] = dyn.R_tcp
+        Minv = np.linalg.inv(M)
+        Lam = np.linalg.inv(J @ Minv @ J.T)
+        N = np.eye(7) - (J.T @ np.linalg.solve(J @ J.T, J) if projector == "static" else J.T @ Lam @ J @ Minv)
+        scale = np.abs(Lam).max()
+        assert np.abs(ts.Minv - Minv).max() < 1e-9 * np.abs(Minv).max()
+        assert np.abs(ts.Lam - Lam).max() < 1e-9 * scale
+        assert np.abs(ts.lam_ee_diag - np.diag(R6.T @ Lam @ R6)).max() < 1e-9 * scale
+        assert np.abs(ts.N - N).max() < 1e-8 and ts.N is not N_before

@@ -25,10 +25,11 @@ import numpy as np
 from core.control import checks
 from core.control.limits import check_finite
 from core.control.pose import CartesianTarget
-from core.control.task_space import NullSpaceParams, TaskSpaceLaw, damping_from_ratio, ee_errors, ee_to_base
+from core.control.task_space import NullSpaceParams, TaskSpaceLaw, damping_from_ratio, impedance_law
 from core.observation import Observation
 
 Vec6 = tuple[float, float, float, float, float, float]
+_ZERO6 = np.zeros(6)
 
 
 @dataclass(frozen=True)
@@ -70,8 +71,8 @@ class CartesianImpedance(TaskSpaceLaw):
         self.K = np.array(self.p.stiffness, dtype=float)
         self._zeta = np.array(self.p.damping_ratio, dtype=float)
         self.D = np.zeros(6)
-        self._xt = self._xdt = [0.0] * 6
-        self._KD = []
+        self._out = np.zeros(25)  # the last tick's impedance_law output (τ | F | x̃ | ẋ̃)
+        self._KD = np.zeros((2, 6))
         self._accel_ff = self.p.inertia_feedforward
         self._coriolis = self.p.coriolis_compensation
         self.wrench = np.zeros(6)
@@ -84,7 +85,7 @@ class CartesianImpedance(TaskSpaceLaw):
 
     def _update_damping(self) -> None:
         self.D = damping_from_ratio(self.K, self._zeta, self.ts.lam_ee_diag)
-        self._KD = list(zip(self.K.tolist(), self.D.tolist()))
+        self._KD = np.vstack((self.K, self.D))
 
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
         return self.torque(obs, target.p, target.R, target.twist, wrench_ff=target.wrench_ff, accel=target.accel)
@@ -100,33 +101,25 @@ class CartesianImpedance(TaskSpaceLaw):
         dyn, ts = obs.dyn, self.ts
         if ts.tick(dyn):
             self._update_damping()
-        xt, xdt, Rl = ee_errors(dyn, p_d, R_d, twist)  # x̃ = x − x_d = −e, EE axes (lists)
-        self._xt, self._xdt = xt, xdt
-        # F_ff + K e + D ė per EE axis (e = −x̃)
-        if wrench_ff_ee is None:
-            F_ee = [-(k * x + d * v) for (k, d), x, v in zip(self._KD, xt, xdt)]
-        else:
-            f_ff = wrench_ff_ee if isinstance(wrench_ff_ee, list) else wrench_ff_ee.tolist()
-            F_ee = [f - k * x - d * v for (k, d), x, v, f in zip(self._KD, xt, xdt, f_ff)]
-        F = np.array(ee_to_base(Rl, F_ee))  # base axes
-        if wrench_ff is not None:
-            F = F + wrench_ff
-        self.wrench = F
+        # τ = Jᵀ [F_ff + K e + D ė] + c (as c(q, q̇) for C ẋ_d) + g + τ_null, in one compiled call
+        f_ee = _ZERO6 if wrench_ff_ee is None else np.asarray(wrench_ff_ee, dtype=float)
+        out = np.empty(25)
+        finite = impedance_law(dyn.p_tcp, dyn.R_tcp, dyn.v_tcp, dyn.J_tcp, p_d, R_d,
+                               _ZERO6 if twist is None else twist, self._KD, f_ee,
+                               _ZERO6 if wrench_ff is None else wrench_ff,
+                               dyn.nle if self._coriolis else dyn.g, self.null.law_matrix(ts), obs.q_dq, out)
+        tau, self.wrench, self._out = out[:7], out[7:13], out
         if accel is not None and self._accel_ff:
-            F = F + ts.Lam.dot(accel)  # Λ ẍ_d, base axes
-        # τ = Jᵀ [F_ff + K e + D ė + Λ ẍ_d] + c (as c(q, q̇) for C ẋ_d) + g + τ_null
-        tau = F.dot(dyn.J_tcp) + (dyn.nle if self._coriolis else dyn.g)
-        return check_finite(self.with_null_space(tau, obs), self.name)
+            return check_finite(tau + ts.Lam.dot(accel).dot(dyn.J_tcp), self.name)  # + Jᵀ Λ ẍ_d
+        return tau if finite else check_finite(tau, self.name)
 
     @property
     def error_ee(self) -> list[float]:
-        """x̃ = x − x_d of the last tick, EE axes (m ×3, rad ×3; a list, as computed)."""
-        return self._xt
+        """x̃ = x − x_d of the last tick, EE axes (m ×3, rad ×3)."""
+        return self._out[13:19].tolist()
 
     def info(self) -> dict[str, float]:
-        xt = self._xt
-        f = [k * x + d * v for (k, d), x, v in zip(self._KD, xt, self._xdt)]  # K x̃ + D ẋ̃ (no F_ff)
-        return {"e_pos": (xt[0] ** 2 + xt[1] ** 2 + xt[2] ** 2) ** 0.5,
-                "e_rot": (xt[3] ** 2 + xt[4] ** 2 + xt[5] ** 2) ** 0.5,
-                "f_imp": (f[0] ** 2 + f[1] ** 2 + f[2] ** 2) ** 0.5 if f else 0.0,
-                "k_trans": float(self.K[:3].mean())}
+        xt, xdt = self._out[13:19], self._out[19:25]
+        f = self._KD[0] * xt + self._KD[1] * xdt  # K x̃ + D ẋ̃ (no F_ff)
+        return {"e_pos": float(np.linalg.norm(xt[:3])), "e_rot": float(np.linalg.norm(xt[3:])),
+                "f_imp": float(np.linalg.norm(f[:3])), "k_trans": float(self.K[:3].mean())}

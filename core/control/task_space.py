@@ -20,14 +20,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from core.control import checks
+from core.jit import kernel
 from core.observation import Observation
 from core.robot_model import Dynamics
 
 _I7 = np.eye(7)
+_NO_NULL = np.zeros((7, 15))
 _log3 = pin.log3
 
 
@@ -82,6 +86,68 @@ def ee_errors(dyn: Dynamics, p_d: np.ndarray, R_d: np.ndarray, twist_d) -> tuple
     return xt, xdt, Rl
 
 
+@kernel
+def rotation_log(E, out, k):
+    """``out[k:k+3]`` = log(E) (rad), the rotation vector of the rotation matrix ``E`` — pinocchio's
+    log3 within round-off (tests/test_tick_kernels.py), for the compiled laws. θ/(2 sin θ)·vee(E − Eᵀ)
+    away from 0 and π; its Taylor series near 0; near π (where E − Eᵀ vanishes) the axis from the
+    diagonal, E_ii = cos θ + (1 − cos θ) u_i², signed by the antisymmetric part."""
+    c = 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)
+    c = 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
+    th = math.acos(c)
+    a0, a1, a2 = E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]
+    if th > math.pi - 1e-3:
+        ws = (a0, a1, a2)
+        for i in range(3):
+            u2 = (E[i, i] - c) / (1.0 - c)
+            u = math.sqrt(u2 if u2 > 0.0 else 0.0) * th
+            out[k + i] = -u if ws[i] < 0.0 else u
+        return
+    t = 0.5 + th * th / 12.0 if th < 1e-4 else 0.5 * th / math.sin(th)
+    out[k], out[k + 1], out[k + 2] = t * a0, t * a1, t * a2
+
+
+@kernel
+def impedance_law(p, R, v, J, p_d, R_d, twist_d, KD, f_ee, w_base, bias, null, q_dq, out):
+    """A.1 eq. 2 without Λ ẍ_d, in one compiled call (the numpy/Python version cost ≈ 30 µs a tick
+    beside mj_step in a BT insertion, this one ≈ 2). TCP at (``p`` m, ``R``) with twist ``v`` (6,)
+    and Jacobian ``J`` (6, 7), base axes; x_d = (``p_d``, ``R_d``), ẋ_d = ``twist_d`` (base);
+    ``KD`` (2, 6) stiffness and damping per EE axis; F_ff = ``f_ee`` (EE axes) + ``w_base``
+    (base), N / Nm; ``bias`` (7,) c + g (or g), Nm; ``null`` (7, 15) [−K_n N, −D_n N | N K_n q_n]
+    (:class:`NullSpace`, zeros when off) applied to ``q_dq`` (14,). Writes ``out`` (25,):
+    τ (7) Nm | F = F_ff + K e + D ė (6), base axes | x̃ = x − x_d (6) | ẋ̃ (6), EE axes. Returns
+    whether τ is finite."""
+    d0, d1, d2 = p[0] - p_d[0], p[1] - p_d[1], p[2] - p_d[2]
+    for a in range(3):  # Rᵀ (p − p_d)
+        out[13 + a] = R[0, a] * d0 + R[1, a] * d1 + R[2, a] * d2
+    E = np.empty((3, 3))  # R_dᵀ R: log(R_dᵀ R) = Rᵀ log(R R_dᵀ), the rotation error in EE axes
+    for a in range(3):
+        for b in range(3):
+            E[a, b] = R_d[0, a] * R[0, b] + R_d[1, a] * R[1, b] + R_d[2, a] * R[2, b]
+    rotation_log(E, out, 16)
+    e0, e1, e2 = v[0] - twist_d[0], v[1] - twist_d[1], v[2] - twist_d[2]
+    w0, w1, w2 = v[3] - twist_d[3], v[4] - twist_d[4], v[5] - twist_d[5]
+    for a in range(3):  # R6ᵀ (ẋ − ẋ_d)
+        out[19 + a] = R[0, a] * e0 + R[1, a] * e1 + R[2, a] * e2
+        out[22 + a] = R[0, a] * w0 + R[1, a] * w1 + R[2, a] * w2
+    F = np.empty(6)
+    for i in range(6):  # F_ff + K e + D ė per EE axis (e = −x̃)
+        F[i] = f_ee[i] - KD[0, i] * out[13 + i] - KD[1, i] * out[19 + i]
+    for a in range(3):  # R6 F, base axes, + the base-axes feed-forward
+        out[7 + a] = R[a, 0] * F[0] + R[a, 1] * F[1] + R[a, 2] * F[2] + w_base[a]
+        out[10 + a] = R[a, 0] * F[3] + R[a, 1] * F[4] + R[a, 2] * F[5] + w_base[3 + a]
+    ok = True
+    for j in range(7):  # τ = Jᵀ F + c + g + τ_null
+        s = bias[j] + null[j, 14]
+        for i in range(6):
+            s += J[i, j] * out[7 + i]
+        for i in range(14):
+            s += null[j, i] * q_dq[i]
+        out[j] = s
+        ok = ok and math.isfinite(s)
+    return ok
+
+
 def ee_to_base(Rl: list, w: list) -> list:
     """R6 w: an EE-axes 6-vector [f; m] in base axes (list in, list out)."""
     (a, b, c), (d, e, f), (g, h, i) = Rl
@@ -98,6 +164,30 @@ def base_to_ee(Rl: list, w: list) -> list:
             a * mx + d * my + g * mz, b * mx + e * my + h * mz, c * mx + f * my + i * mz]
 
 
+@kernel
+def _inertia_terms(M, J, R, static, Minv, Lam, lam_ee_diag, N):
+    """M⁻¹, Λ = (J M⁻¹ Jᵀ)⁻¹ (base axes), diag(R6ᵀ Λ R6) (EE axes) and the null-space projector
+    N — I − Jᵀ (J Jᵀ)⁻¹ J if ``static``, else I − Jᵀ Λ J M⁻¹ — written into the last four
+    arrays: one compiled call (the numpy version cost ≈ 80 µs per refresh beside mj_step)."""
+    Minv[:] = np.linalg.inv(M)
+    JMinv = J @ Minv  # used twice
+    Lam[:] = np.linalg.inv(JMinv @ J.T)
+    for i in range(6):  # (R6ᵀ Λ R6)_ii, R6 = blockdiag(R, R)
+        b, c = 3 * (i // 3), i % 3
+        acc = 0.0
+        for k in range(3):
+            for m in range(3):
+                acc += R[k, c] * Lam[b + k, b + m] * R[m, c]
+        lam_ee_diag[i] = acc
+    if static:
+        P = J.T @ np.linalg.solve(J @ J.T, J)
+    else:
+        P = J.T @ (Lam @ JMinv)
+    for a in range(7):
+        for b in range(7):
+            N[a, b] = (1.0 if a == b else 0.0) - P[a, b]
+
+
 class TaskSpace:
     """Refresh schedule of the model-based quantities: call :meth:`tick` once per control tick; it
     returns True on the ticks that refreshed ``lam_ee_diag`` (diag of Λ in EE axes), ``Lam``
@@ -107,7 +197,6 @@ class TaskSpace:
     def __init__(self, refresh_ticks: int = 10, projector: str = "dynamic"):
         self.refresh_ticks = refresh_ticks
         self._static = projector == "static"
-        self.R6 = np.zeros((6, 6))
         self.lam_ee_diag = np.ones(6)  # kg / kg m²
         self.N = _I7.copy()
         self.Lam = np.eye(6)
@@ -122,16 +211,9 @@ class TaskSpace:
         return refresh
 
     def refresh_inertia(self, dyn: Dynamics) -> None:
-        J, R6 = dyn.J_tcp, self.R6
-        R6[:3, :3] = R6[3:, 3:] = dyn.R_tcp
-        Minv = self.Minv = np.linalg.inv(dyn.M)
-        JMinv = J @ Minv  # used twice
-        Lam = self.Lam = np.linalg.inv(JMinv @ J.T)
-        self.lam_ee_diag = (R6 * (Lam @ R6)).sum(axis=0)  # diag(R6ᵀ Λ R6)
-        if self._static:
-            self.N = _I7 - J.T @ np.linalg.solve(J @ J.T, J)  # N = I − Jᵀ (J Jᵀ)⁻¹ J
-        else:
-            self.N = _I7 - J.T @ (Lam @ JMinv)  # N = I − Jᵀ Λ J M⁻¹
+        # new arrays each refresh: NullSpace sees a refresh by N's identity
+        self.Minv, self.Lam, self.lam_ee_diag, self.N = np.empty((7, 7)), np.empty((6, 6)), np.empty(6), np.empty((7, 7))
+        _inertia_terms(dyn.M, dyn.J_tcp, dyn.R_tcp, self._static, self.Minv, self.Lam, self.lam_ee_diag, self.N)
 
     def reset(self) -> None:
         self._count = 0
@@ -158,11 +240,23 @@ class NullSpace:
 
     def torque(self, ts: TaskSpace, q_dq: np.ndarray) -> np.ndarray:
         """``q_dq`` (14,): [q rad; q̇ rad/s] (Observation.q_dq)."""
+        self._refresh(ts)
+        return self._c0 - self._A.dot(q_dq)
+
+    def law_matrix(self, ts: TaskSpace) -> np.ndarray:
+        """(7, 15) [−K_n N, −D_n N | N K_n q_n], τ_null = it · [q; q̇; 1], for the compiled laws
+        (:func:`impedance_law`); zeros when the posture term is off."""
+        if not self.active:
+            return _NO_NULL
+        self._refresh(ts)
+        return self._law
+
+    def _refresh(self, ts: TaskSpace) -> None:
         if ts.N is not self._N_id:  # N was refreshed
             self._N_id = ts.N
             self._c0 = ts.N.dot(self._k * self.q_n)
             self._A = np.hstack((self._k * ts.N, self._d * ts.N))
-        return self._c0 - self._A.dot(q_dq)
+            self._law = np.hstack((-self._A, self._c0[:, None]))
 
 
 class TaskSpaceLaw:
