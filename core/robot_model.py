@@ -32,9 +32,9 @@ class Dynamics:
     m/s and rad/s: computed with the object (the loop's guard and telemetry read them every tick).
     ``M`` (7, 7) joint-space inertia incl. armature, kg m^2; ``nle`` (7,) C(q, dq) dq + g(q), Nm;
     ``g`` (7,) gravity torque, Nm: each computed by pinocchio on first read, at this object's
-    (q, dq), and kept — except ``g`` in the loop's observations, which its tick computes with the
-    kinematics (:func:`chain_kinematics_gravity`, pinocchio's numbers within round-off). A joint
-    hold reads only g, the Cartesian laws read M once per 10 ticks (TaskSpace's refresh). M, nle
+    (q, dq), and kept — except ``g`` and ``nle`` in the loop's observations, which its tick
+    computes with the kinematics (:func:`chain_dynamics`, pinocchio's numbers within round-off).
+    The Cartesian laws read M once per 10–20 ticks (TaskSpace's refresh). M, nle
     and g differ from computeAllTerms' by round-off (≤ 4e-14 on random states), J by ≤ 3e-16.
     The lazy terms use the RobotModel's one pinocchio Data as scratch: read them in the thread
     that owns the robot (the loop's), as every program, guard and recorder does."""
@@ -42,11 +42,12 @@ class Dynamics:
     __slots__ = ("J_tcp", "p_tcp", "R_tcp", "v_tcp", "_robot", "_q", "_dq", "_M", "_nle", "_g")
 
     def __init__(self, robot: "RobotModel", q: np.ndarray, dq: np.ndarray, J_tcp: np.ndarray,
-                 p_tcp: np.ndarray, R_tcp: np.ndarray, v_tcp: np.ndarray, g: np.ndarray | None = None):
+                 p_tcp: np.ndarray, R_tcp: np.ndarray, v_tcp: np.ndarray, g: np.ndarray | None = None,
+                 nle: np.ndarray | None = None):
         self._robot, self._q, self._dq = robot, q, dq
         self.J_tcp, self.p_tcp, self.R_tcp, self.v_tcp = J_tcp, p_tcp, R_tcp, v_tcp
-        self._M = self._nle = None
-        self._g = g  # the loop's tick computes it with the kinematics (chain_kinematics_gravity)
+        self._M = None
+        self._g, self._nle = g, nle  # the loop's tick computes them with the kinematics (chain_dynamics)
 
     @property
     def M(self) -> np.ndarray:
@@ -156,13 +157,13 @@ class RobotModel:
         self.tool_mass = mass
         self.tool_com = com
         self.torque_limits = panda.TORQUE_LIMITS.copy()
-        self.chain = _chain_table(model, self.tcp_frame)  # the tick's kinematics (chain_kinematics_gravity)
+        self.chain = _chain_table(model, self.tcp_frame)  # the tick's kinematics (chain_dynamics)
 
     def compute(self, q: np.ndarray, dq: np.ndarray, copy: bool = True) -> Dynamics:
         """The dynamics at (q rad, dq rad/s): kinematics now, M/nle/g when first read (see
         :class:`Dynamics`). The lazy terms are computed from ``q``/``dq`` as given here, so they
         are copied unless ``copy=False`` (the caller promises not to change them afterwards).
-        The loop's tick computes the same with :func:`chain_kinematics_gravity` instead."""
+        The loop's tick computes the same with :func:`chain_dynamics` instead."""
         if copy:
             q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         m, d = self.model, self.data
@@ -175,38 +176,43 @@ class RobotModel:
 
 
 def _chain_table(model: pin.Model, tcp_frame: int) -> np.ndarray:
-    """The kinematic chain as :func:`chain_kinematics_gravity` reads it, from pinocchio's model
+    """The kinematic chain as :func:`chain_dynamics` reads it, from pinocchio's model
     (so the tool's mass as the model believes it, ModelMismatch): row j < 7 is joint j + 1's
     placement in its parent [R (9, row-major), p (3)], its body's mass (kg) and centre of mass
-    (3, joint frame, m); row 7 the TCP's placement in joint 7 and the gravity vector (m/s²)."""
+    (3, joint frame, m) and its rotational inertia about that centre (9, joint axes, row-major,
+    kg m²); row 7 the TCP's placement in joint 7 and the gravity vector (m/s²)."""
     assert model.nq == 7 and list(model.parents)[1:] == list(range(7)), "a serial 7-joint chain"
     assert all(model.joints[j].shortname() == "JointModelRZ" for j in range(1, 8)), "revolute z joints"
     frame = model.frames[tcp_frame]
     assert frame.parentJoint == 7
-    table = np.zeros((8, 16))
+    table = np.zeros((8, 25))
     for j in range(7):
         M, body = model.jointPlacements[j + 1], model.inertias[j + 1]
         table[j, :9], table[j, 9:12] = M.rotation.reshape(-1), M.translation
         table[j, 12], table[j, 13:16] = body.mass, body.lever
+        table[j, 16:25] = body.inertia.reshape(-1)
     table[7, :9], table[7, 9:12] = frame.placement.rotation.reshape(-1), frame.placement.translation
     table[7, 12:15] = model.gravity.linear
     return table
 
 
 @kernel
-def chain_kinematics_gravity(q, chain, J, p, R, g):
-    """At joint angles ``q`` (7,) rad: the TCP position ``p`` (3,) m and orientation ``R`` (3, 3)
-    in base, its Jacobian ``J`` (6, 7) [linear; angular], base axes at the TCP point
-    (LOCAL_WORLD_ALIGNED), and the gravity torque ``g`` (7,) Nm — what pinocchio's
-    computeFrameJacobian, updateFramePlacement and computeGeneralizedGravity give (within
-    round-off: tests/test_tick_kernels.py), for the serial chain of revolute-z joints ``chain``
+def chain_dynamics(q, dq, chain, J, p, R, g, nle):
+    """At joint angles ``q`` (7,) rad and rates ``dq`` (7,) rad/s: the TCP position ``p`` (3,) m
+    and orientation ``R`` (3, 3) in base, its Jacobian ``J`` (6, 7) [linear; angular], base axes
+    at the TCP point (LOCAL_WORLD_ALIGNED), the gravity torque ``g`` (7,) Nm and
+    nle = C(q, q̇) q̇ + g (7,) Nm — what pinocchio's computeFrameJacobian, updateFramePlacement,
+    computeGeneralizedGravity and nonLinearEffects give (within round-off:
+    tests/test_tick_kernels.py), for the serial chain of revolute-z joints ``chain``
     (:func:`_chain_table`).
 
-    Written here because the tick needs these 58 numbers every 1 ms: pinocchio gives them in
-    three binding calls and two attribute reads (≈ 3 µs, 6 beside mj_step); compiled into the
-    tick's one kernel they cost ≈ 0.3 µs. pinocchio stays the model (this reads its tables)
-    and gives M and nle. Gravity: g_j = −z_j · ((Σ_{i≥j} m_i c_i − p_j Σ_{i≥j} m_i) × g⃗), the
-    revolute joints' column of each body's centre-of-mass Jacobian."""
+    Written here because the tick needs these 65 numbers every 1 ms: pinocchio gives them in
+    four binding calls and two attribute reads (≈ 8 µs beside mj_step); compiled into the tick's
+    one kernel they cost ≈ 0.5 µs. pinocchio stays the model (this reads its tables) and gives
+    M. Gravity: g_j = −z_j · ((Σ_{i≥j} m_i c_i − p_j Σ_{i≥j} m_i) × g⃗), the revolute joints'
+    column of each body's centre-of-mass Jacobian; C q̇: Newton–Euler in base axes with q̈ = 0
+    and no gravity (the forward pass gives each body's ω, α and centre-of-mass acceleration, the
+    backward pass the moment about each joint)."""
     Rw = np.empty((7, 3, 3))  # joint frames in base
     pw = np.empty((7, 3))
     cw = np.empty((7, 3))  # centres of mass in base
@@ -247,3 +253,63 @@ def chain_kinematics_gravity(q, chain, J, p, R, g):
         mc2 += m * cw[j, 2]
         d0, d1, d2 = mc0 - mass * pw[j, 0], mc1 - mass * pw[j, 1], mc2 - mass * pw[j, 2]
         g[j] = -(z0 * (d1 * gz - d2 * gy) + z1 * (d2 * gx - d0 * gz) + z2 * (d0 * gy - d1 * gx))
+    _coriolis(dq, chain, Rw, pw, cw, g, nle)
+
+
+@kernel
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@kernel
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@kernel
+def _rigid_accel(a, al, w, r):
+    """a + α × r + ω × (ω × r): the acceleration of a point at ``r`` from one whose is ``a``."""
+    return _add(_add(a, _cross(al, r)), _cross(w, _cross(w, r)))
+
+
+@kernel
+def _coriolis(dq, chain, Rw, pw, cw, g, nle):
+    """nle = g + C(q, q̇) q̇ from the joint frames ``Rw`` (7, 3, 3), origins ``pw`` and centres of
+    mass ``cw`` (7, 3) in base (:func:`chain_dynamics`). On 3-tuples: no allocation."""
+    w = al = a = po = (0.0, 0.0, 0.0)  # the previous body's ω, α, its origin's acceleration, origin
+    F = np.empty((7, 3))  # each body's m a_c and moment about its centre of mass, base axes
+    Nm = np.empty((7, 3))
+    for j in range(7):
+        Rj = Rw[j]
+        p_j = (pw[j, 0], pw[j, 1], pw[j, 2])
+        wz = (Rj[0, 2] * dq[j], Rj[1, 2] * dq[j], Rj[2, 2] * dq[j])  # z_j q̇_j
+        a = _rigid_accel(a, al, w, (p_j[0] - po[0], p_j[1] - po[1], p_j[2] - po[2]))  # on the parent
+        al = _add(al, _cross(w, wz))
+        w = _add(w, wz)
+        ac = _rigid_accel(a, al, w, (cw[j, 0] - p_j[0], cw[j, 1] - p_j[1], cw[j, 2] - p_j[2]))
+        m = chain[j, 12]
+        F[j, 0], F[j, 1], F[j, 2] = m * ac[0], m * ac[1], m * ac[2]
+        # I_w = R I Rᵀ: I_w x = R (I (Rᵀ x)), for x = α and x = ω
+        wl = (Rj[0, 0] * w[0] + Rj[1, 0] * w[1] + Rj[2, 0] * w[2], Rj[0, 1] * w[0] + Rj[1, 1] * w[1] + Rj[2, 1] * w[2],
+              Rj[0, 2] * w[0] + Rj[1, 2] * w[1] + Rj[2, 2] * w[2])
+        all_ = (Rj[0, 0] * al[0] + Rj[1, 0] * al[1] + Rj[2, 0] * al[2],
+                Rj[0, 1] * al[0] + Rj[1, 1] * al[1] + Rj[2, 1] * al[2],
+                Rj[0, 2] * al[0] + Rj[1, 2] * al[1] + Rj[2, 2] * al[2])
+        I = chain[j, 16:25]
+        Iw_l = (I[0] * wl[0] + I[1] * wl[1] + I[2] * wl[2], I[3] * wl[0] + I[4] * wl[1] + I[5] * wl[2],
+                I[6] * wl[0] + I[7] * wl[1] + I[8] * wl[2])
+        Ia_l = (I[0] * all_[0] + I[1] * all_[1] + I[2] * all_[2], I[3] * all_[0] + I[4] * all_[1] + I[5] * all_[2],
+                I[6] * all_[0] + I[7] * all_[1] + I[8] * all_[2])
+        n_l = _add(Ia_l, _cross(wl, Iw_l))  # I α + ω × I ω in the joint's axes
+        for k in range(3):
+            Nm[j, k] = Rj[k, 0] * n_l[0] + Rj[k, 1] * n_l[1] + Rj[k, 2] * n_l[2]
+        po = p_j
+    f = n = (0.0, 0.0, 0.0)  # the force and moment (about the child's origin) the child takes
+    for j in range(6, -1, -1):
+        if j < 6:  # the child's moment moved to this joint's origin
+            n = _add(n, _cross((pw[j + 1, 0] - pw[j, 0], pw[j + 1, 1] - pw[j, 1], pw[j + 1, 2] - pw[j, 2]), f))
+        Fj = (F[j, 0], F[j, 1], F[j, 2])
+        n = _add(_add(n, (Nm[j, 0], Nm[j, 1], Nm[j, 2])),
+                 _cross((cw[j, 0] - pw[j, 0], cw[j, 1] - pw[j, 1], cw[j, 2] - pw[j, 2]), Fj))
+        f = _add(f, Fj)
+        nle[j] = g[j] + Rw[j, 0, 2] * n[0] + Rw[j, 1, 2] * n[1] + Rw[j, 2, 2] * n[2]

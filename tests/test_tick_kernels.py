@@ -13,7 +13,7 @@ from core.cell.sensors import BLOCK, SensorConfig, SensorModel
 from core.cell.sim import SimOptions, Simulator
 from core.control.joint_hold import JointHold
 from core.control.limits import NonFiniteCommand, apply_limits
-from core.robot_model import ModelMismatch, RobotModel, chain_kinematics_gravity
+from core.robot_model import ModelMismatch, RobotModel, chain_dynamics
 from models.panda import TORQUE_LIMITS, TORQUE_RATE_LIMITS, VELOCITY_LIMITS
 from models.workcell import SceneConfig, build_workcell
 
@@ -21,18 +21,20 @@ from models.workcell import SceneConfig, build_workcell
 def test_chain_kinematics_and_gravity_are_pinocchios():
     robot = RobotModel(build_workcell(SceneConfig(tool="wiper")), ModelMismatch())
     rng = np.random.default_rng(0)
-    J, p, R, g = np.empty((6, 7)), np.empty(3), np.empty((3, 3)), np.empty(7)
-    for _ in range(300):
-        q = rng.uniform(-2.8, 2.8, 7)
-        chain_kinematics_gravity(q, robot.chain, J, p, R, g)
+    J, p, R, g, nle = np.empty((6, 7)), np.empty(3), np.empty((3, 3)), np.empty(7), np.empty(7)
+    for k in range(300):
+        q, dq = rng.uniform(-2.8, 2.8, 7), rng.uniform(-2.0, 2.0, 7) * (k % 3 > 0)
+        chain_dynamics(q, dq, robot.chain, J, p, R, g, nle)
         d = robot.model.createData()
         J_ref = pin.computeFrameJacobian(robot.model, d, q, robot.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
         oMf = pin.updateFramePlacement(robot.model, d, robot.tcp_frame)
         g_ref = pin.computeGeneralizedGravity(robot.model, d, q)
+        nle_ref = pin.nonLinearEffects(robot.model, d, q, dq)
+        assert np.abs(nle - nle_ref).max() < 1e-12 * max(1.0, np.abs(nle_ref).max()), (nle, nle_ref)
         assert np.abs(J - J_ref).max() < 1e-14 and np.abs(p - oMf.translation).max() < 1e-14
         assert np.abs(R - oMf.rotation).max() < 1e-14
         assert np.abs(g - g_ref).max() < 1e-12 * max(1.0, np.abs(g_ref).max())
-    assert np.abs(g_ref).max() > 1.0  # gravity really loads the arm
+    assert np.abs(g_ref).max() > 1.0 and np.abs(nle_ref - g_ref).max() > 0.1  # gravity and C q̇ act
 
 
 def test_the_tool_mass_the_model_believes_is_the_kernels():
@@ -40,8 +42,8 @@ def test_the_tool_mass_the_model_believes_is_the_kernels():
     exact, heavy = RobotModel(mj), RobotModel(mj, ModelMismatch(tool_mass_error=0.5))
     q = np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.8])
     ga, gb = np.empty(7), np.empty(7)
-    chain_kinematics_gravity(q, exact.chain, np.empty((6, 7)), np.empty(3), np.empty((3, 3)), ga)
-    chain_kinematics_gravity(q, heavy.chain, np.empty((6, 7)), np.empty(3), np.empty((3, 3)), gb)
+    for robot, g in ((exact, ga), (heavy, gb)):
+        chain_dynamics(q, np.zeros(7), robot.chain, np.empty((6, 7)), np.empty(3), np.empty((3, 3)), g, np.empty(7))
     assert np.abs(gb - heavy.compute(q, np.zeros(7)).g).max() < 1e-12
     assert np.abs(gb - ga).max() > 0.05
 
@@ -57,6 +59,7 @@ def test_observation_is_the_sensor_model_and_pinocchio_at_the_sensed_state():
         s = ref.sense(exact[:7], exact[7:14], exact[14:])
         assert np.array_equal(obs.q_dq, s[:14]) and np.array_equal(obs.tau_measured, s[20:])
     dyn = sim.robot.compute(obs.q, obs.dq)
+    assert np.abs(obs.dyn.nle - dyn.nle).max() < 1e-11 and np.abs(obs.dyn.g - dyn.g).max() < 1e-11
     assert np.abs(obs.dyn.J_tcp - dyn.J_tcp).max() < 1e-14 and np.abs(obs.dyn.p_tcp - dyn.p_tcp).max() < 1e-14
     assert np.abs(obs.dyn.R_tcp - dyn.R_tcp).max() < 1e-14 and np.abs(obs.dyn.v_tcp - dyn.v_tcp).max() < 1e-14
     assert np.abs(obs.dyn.g - dyn.g).max() < 1e-12

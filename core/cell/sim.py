@@ -29,7 +29,7 @@ from core.control.joint_hold import JointHold, JointHoldParams
 from core.control.limits import NonFiniteCommand, apply_limits, limit_command
 from core.jit import kernel
 from core.observation import DepthFrame, Observation
-from core.robot_model import Dynamics, ModelMismatch, RobotModel, chain_kinematics_gravity
+from core.robot_model import Dynamics, ModelMismatch, RobotModel, chain_dynamics
 from models.fixtures import FIXTURES, FixtureRuntime
 from models.panda import TORQUE_RATE_LIMITS
 from models.workcell import FT_SITE, SceneConfig, build_workcell
@@ -253,13 +253,13 @@ class Simulator:
         model, the dynamics of the controllers' model at the sensed state (one compiled call)."""
         js = self._joint_sensors
         s, J, p, R = np.empty(27), np.empty((6, 7)), np.empty(3), np.empty((3, 3))
-        v, g, wrench = np.empty(6), np.empty(7), np.empty(6)
+        v, g, nle, wrench = np.empty(6), np.empty(7), np.empty(7), np.empty(6)
         if _observe(self._qpos7, self._qvel7, self._ft_tau_view, js.noise, js.state, self.robot.chain,
-                    self._ft_map, self._tool_weight, s, J, p, R, v, g, wrench):
+                    self._ft_map, self._tool_weight, s, J, p, R, v, g, nle, wrench):
             js.refill()
         q, dq = s[:7], s[7:14]  # s, [q; q̇; F/T; τ_J], is this tick's own, never written again
         # positional, in Observation's field order: the dataclass's __init__ takes keywords 0.45 µs slower
-        return Observation(self.data.time, q, dq, s[:14], s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g),
+        return Observation(self.data.time, q, dq, s[:14], s[20:], wrench, Dynamics(self.robot, q, dq, J, p, R, v, g, nle),
                            self.fixture_state() if self._fixtures_stateful else _EMPTY, self._camera.latest)
 
     @property
@@ -366,14 +366,14 @@ class Simulator:
 
 
 @kernel
-def _observe(qpos, qvel, ft_tau, noise, sensor_state, chain, ft_map, w_tool, s, J, p, R, v, g, wrench):
+def _observe(qpos, qvel, ft_tau, noise, sensor_state, chain, ft_map, w_tool, s, J, p, R, v, g, nle, wrench):
     """One tick's observation, written into the arrays after ``w_tool``: the sensed signals ``s``
-    (core.cell.sensors.sense_kernel), the model's TCP kinematics and gravity torque at the sensed
-    q (core.robot_model.chain_kinematics_gravity), the TCP twist v = J q̇ (sums left to right)
+    (core.cell.sensors.sense_kernel), the model's TCP kinematics, gravity torque and nle at the
+    sensed (q, q̇) (core.robot_model.chain_dynamics), the TCP twist v = J q̇ (sums left to right)
     and the contact wrench (:func:`_contact_wrench`). True when the sensor model's noise block
     is used up."""
     refill = sense_kernel(qpos, qvel, ft_tau, noise, sensor_state, s)
-    chain_kinematics_gravity(s[:7], chain, J, p, R, g)
+    chain_dynamics(s[:7], s[7:14], chain, J, p, R, g, nle)
     for r in range(6):
         acc = 0.0
         for c in range(7):

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from core.jit import kernel
+
 
 def blackman_window(n: int) -> np.ndarray:
     """Normalised Blackman window of length ``n`` (A.1 eq. 4–5), samples n = 1..N."""
@@ -42,24 +44,54 @@ class BlackmanFilter:
         self._cum = np.cumsum(self.w)  # Σ of the first k weights, for the truncated start
         # each sample is written twice, at i and i+n, so the last n are one contiguous slice;
         # channels = 0: scalar samples, else vectors of that many channels filtered at once
+        self._channels = channels
         self._buf = np.zeros((2 * n, channels) if channels else 2 * n)
-        self._i = 0  # next write position in [0, n)
-        self._count = 0
+        self._pos = np.zeros(2, dtype=np.int64)  # [next write position in [0, n), samples so far ≤ n]
 
     def update(self, x):
         """Feed one sample (float, or (channels,) array); returns the filtered sample."""
-        n = len(self.w)
-        i = self._i
-        self._buf[i] = x
-        self._buf[i + n] = x
-        self._i = i + 1 if i + 1 < n else 0
-        if self._count < n:
-            self._count += 1
-            k = self._count  # newest k samples end at buf[i+n] inclusive
-            y = self._w_rev[n - k:].dot(self._buf[i + n + 1 - k:i + n + 1]) / self._cum[k - 1]
-        else:  # .dot, not @: numpy's matmul costs twice as much on arrays this small
-            y = self._w_rev.dot(self._buf[i + 1:i + n + 1])
-        return y if self._buf.ndim == 2 else float(y)
+        if not self._channels:
+            return _fir_step(self._buf, self._w_rev, self._cum, self._pos, float(x))
+        y = np.empty(self._channels)
+        _fir_step_channels(self._buf, self._w_rev, self._cum, self._pos, np.asarray(x, dtype=float), y)
+        return y
+
+
+# compiled: a Python/numpy step cost 2–3 µs beside mj_step and the loop runs three filters a tick
+@kernel
+def _fir_step(buf, w_rev, cum, pos, x):
+    """One sample ``x`` into the doubled ring ``buf`` (2n,); the filtered sample (eq. 6)."""
+    n = w_rev.shape[0]
+    i = pos[0]
+    buf[i] = x
+    buf[i + n] = x
+    pos[0] = i + 1 if i + 1 < n else 0
+    if pos[1] < n:
+        pos[1] += 1
+    k = pos[1]  # the newest k samples end at buf[i + n]
+    acc = 0.0
+    for j in range(k):
+        acc += w_rev[n - k + j] * buf[i + n + 1 - k + j]
+    return acc / cum[k - 1] if k < n else acc
+
+
+@kernel
+def _fir_step_channels(buf, w_rev, cum, pos, x, y):
+    """:func:`_fir_step` per channel: ``x`` (c,) into ``buf`` (2n, c), the filtered sample into ``y``."""
+    n = w_rev.shape[0]
+    i = pos[0]
+    for c in range(x.shape[0]):
+        buf[i, c] = x[c]
+        buf[i + n, c] = x[c]
+    pos[0] = i + 1 if i + 1 < n else 0
+    if pos[1] < n:
+        pos[1] += 1
+    k = pos[1]
+    for c in range(x.shape[0]):
+        acc = 0.0
+        for j in range(k):
+            acc += w_rev[n - k + j] * buf[i + n + 1 - k + j, c]
+        y[c] = acc / cum[k - 1] if k < n else acc
 
 
 class MovingZScore:
