@@ -217,3 +217,16 @@ def test_inertia_refresh_is_the_numpy_expressions(projector):
         assert np.abs(ts.Lam - Lam).max() < 1e-9 * scale
         assert np.abs(ts.lam_ee_diag - np.diag(R6.T @ Lam @ R6)).max() < 1e-9 * scale
         assert np.abs(ts.N - N).max() < 1e-8 and ts.N is not N_before
+
+
+def test_a_skills_kernels_are_ready_before_its_first_tick():
+    # the Simulator warms them (compiled or loaded from numba's cache), so no skill's first tick
+    # waits for a compile: each has its one C-ordered specialization already
+    from core.control.task_space import _inertia_terms, impedance_law
+    from core.estimation.filters import _fir_step, _fir_step_channels
+    from core.skills.runner import simulate
+    Simulator(SceneConfig.for_task("free"), SimOptions())
+    kernels = (_inertia_terms, impedance_law, _fir_step, _fir_step_channels)
+    assert all(len(k.signatures) == 1 for k in kernels)
+    simulate("insertion", {"object": "A"}, max_time=0.5)  # the law, its refresh and a filter at work
+    assert all(len(k.signatures) == 1 for k in kernels)  # the calls were the warmed ones

@@ -91,7 +91,8 @@ class SimOptions:
     guard: GuardConfig = field(default_factory=GuardConfig)
     telemetry_seconds: float = 10.0
     #: Write the telemetry ring and ask the program for its live info every tick. Headless runs
-    #: that read neither (core.skills.runner) turn it off: ≈ 6 µs of a ≈ 120 µs tick.
+    #: that read neither (core.skills.runner) turn it off: ≈ 3 µs of a ≈ 50 µs tick pressing peg A
+    #: (bench loop, 2026-12-22).
     record_telemetry: bool = True
     #: the sensor model; SensorConfig.ideal() for exact signals
     sensors: SensorConfig = field(default_factory=SensorConfig)
@@ -99,9 +100,24 @@ class SimOptions:
     mismatch: ModelMismatch = field(default_factory=ModelMismatch)
 
 
+_WARM = []
+
+
+def _warm_kernels() -> None:
+    """Once per process: the kernels a skill first calls mid-run (its control law, the filters)
+    compiled or loaded before any loop runs, not in the 1 kHz tick that first needs them."""
+    if not _WARM:
+        from core.control.task_space import warm_kernels as control_kernels
+        from core.estimation.filters import warm_kernels as filter_kernels
+        control_kernels()
+        filter_kernels()
+        _WARM.append(True)
+
+
 class Simulator:
     def __init__(self, scene: SceneConfig, options: SimOptions | None = None,
                  telemetry: TelemetryBuffer | None = None, model: mujoco.MjModel | None = None):
+        _warm_kernels()
         self.scene = scene
         self.options = options or SimOptions()
         # ``model``: ``scene`` already compiled (a learning worker compiles each scene once);

@@ -88,7 +88,9 @@ class CartesianImpedance(TaskSpaceLaw):
         self._KD = np.vstack((self.K, self.D))
 
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
-        return self.torque(obs, target.p, target.R, target.twist, wrench_ff=target.wrench_ff, accel=target.accel)
+        # C order: the kernel is compiled for it (pinocchio hands out Fortran-ordered rotations)
+        return self.torque(obs, np.ascontiguousarray(target.p, dtype=float), np.ascontiguousarray(target.R, dtype=float),
+                           target.twist, wrench_ff=target.wrench_ff, accel=target.accel)
 
     def torque(self, obs: Observation, p_d: np.ndarray, R_d: np.ndarray, twist: np.ndarray | None = None, *,
                wrench_ff_ee: np.ndarray | list[float] | None = None, wrench_ff: np.ndarray | None = None,

@@ -165,13 +165,63 @@ def base_to_ee(Rl: list, w: list) -> list:
 
 
 @kernel
+def _spd_inverse(A, out):
+    """``out`` = A⁻¹ for a symmetric positive definite ``A`` (n, n), by Cholesky A = L Lᵀ.
+
+    Written here, not numba's np.linalg.inv: that one compiled for ≈ 17 s on first use (measured),
+    a pause the first skill on a fresh machine took in its 1 kHz loop; this compiles in well under
+    a second and is LAPACK's inverse within round-off (tests/test_tick_kernels.py)."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        L[j, j] = math.sqrt(d)  # NaN if A is not positive definite: the laws' finite check reports it
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    Li = np.zeros((n, n))  # L⁻¹, lower triangular
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Li[k, j]
+            Li[i, j] = s / L[i, i]
+    for i in range(n):  # A⁻¹ = L⁻ᵀ L⁻¹
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(i, n):
+                s += Li[k, i] * Li[k, j]
+            out[i, j] = out[j, i] = s
+
+
+@kernel
+def _mm(A, B):
+    """A B, with loops: numba's ``@`` links BLAS, which costs seconds to compile and ≈ 0.2 s to
+    load per process (measured), for 6×7 products that take nanoseconds."""
+    n, m, p = A.shape[0], A.shape[1], B.shape[1]
+    C = np.zeros((n, p))
+    for i in range(n):
+        for k in range(m):
+            a = A[i, k]
+            for j in range(p):
+                C[i, j] += a * B[k, j]
+    return C
+
+
+@kernel
 def _inertia_terms(M, J, R, static, Minv, Lam, lam_ee_diag, N):
     """M⁻¹, Λ = (J M⁻¹ Jᵀ)⁻¹ (base axes), diag(R6ᵀ Λ R6) (EE axes) and the null-space projector
     N — I − Jᵀ (J Jᵀ)⁻¹ J if ``static``, else I − Jᵀ Λ J M⁻¹ — written into the last four
     arrays: one compiled call (the numpy version cost ≈ 80 µs per refresh beside mj_step)."""
-    Minv[:] = np.linalg.inv(M)
-    JMinv = J @ Minv  # used twice
-    Lam[:] = np.linalg.inv(JMinv @ J.T)
+    _spd_inverse(M, Minv)
+    JT = J.T.copy()
+    JMinv = _mm(J, Minv)  # used twice
+    _spd_inverse(_mm(JMinv, JT), Lam)
     for i in range(6):  # (R6ᵀ Λ R6)_ii, R6 = blockdiag(R, R)
         b, c = 3 * (i // 3), i % 3
         acc = 0.0
@@ -180,9 +230,11 @@ def _inertia_terms(M, J, R, static, Minv, Lam, lam_ee_diag, N):
                 acc += R[k, c] * Lam[b + k, b + m] * R[m, c]
         lam_ee_diag[i] = acc
     if static:
-        P = J.T @ np.linalg.solve(J @ J.T, J)
+        G = np.empty((6, 6))
+        _spd_inverse(_mm(J, JT), G)
+        P = _mm(JT, _mm(G, J))
     else:
-        P = J.T @ (Lam @ JMinv)
+        P = _mm(JT, _mm(Lam, JMinv))
     for a in range(7):
         for b in range(7):
             N[a, b] = (1.0 if a == b else 0.0) - P[a, b]
@@ -277,3 +329,16 @@ class TaskSpaceLaw:
     def with_null_space(self, tau: np.ndarray, obs: Observation) -> np.ndarray:
         """τ + τ_null, or τ when the posture term is off."""
         return tau + self.null.torque(self.ts, obs.q_dq) if self.null.active else tau
+
+
+def warm_kernels() -> None:
+    """Compile (first use on a machine: ≈ 3 s) or load from numba's cache (≈ 10 ms) this
+    module's kernels now, so that the 1 kHz loop does not pause for it at a skill's first tick
+    (measured 2026-12-22). The Simulator calls it once per process."""
+    J = np.hstack((np.eye(6), np.zeros((6, 1))))
+    for static in (False, True):
+        _inertia_terms(np.eye(7), J, np.eye(3), static, np.empty((7, 7)), np.empty((6, 6)), np.empty(6),
+                       np.empty((7, 7)))
+    z6 = np.zeros(6)
+    impedance_law(np.zeros(3), np.eye(3), z6, J, np.zeros(3), np.eye(3), z6, np.zeros((2, 6)), z6, z6,
+                  np.zeros(7), _NO_NULL, np.zeros(14), np.empty(25))

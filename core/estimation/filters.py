@@ -94,6 +94,13 @@ def _fir_step_channels(buf, w_rev, cum, pos, x, y):
         y[c] = acc / cum[k - 1] if k < n else acc
 
 
+def warm_kernels() -> None:
+    """Compile or load the filter's kernels now, not at a skill's first tick (see
+    core.control.task_space.warm_kernels)."""
+    BlackmanFilter(2).update(0.0)
+    BlackmanFilter(2, channels=1).update(np.zeros(1))
+
+
 class MovingZScore:
     """z = (x − μ)/σ (A.1 eq. 7), μ and σ over the previous ``n`` samples (not including x).
 
