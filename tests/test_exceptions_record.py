@@ -149,3 +149,17 @@ def test_shipped_model_flags_a_grasp_offset_as_novel():
     c = PCTEnsemble.load(DEFAULT_MODEL).classify(r)
     assert c.novel and c.why_novel, c
     assert any(w.startswith(("peg_", "level-1 confidence", "level-2 confidence")) for w in c.why_novel), c
+
+
+def test_ft_ring_keeps_the_last_second_in_time_order():
+    from core.skills.program import FtRing
+    ring = FtRing(5)
+    assert ring.array().shape == (0, 7)
+    for k in range(3):
+        ring.push(k * 1e-3, np.full(6, float(k)))
+    a = ring.array()
+    assert a.shape == (3, 7) and a[:, 0].tolist() == [0.0, 1e-3, 2e-3] and a[2, 1:].tolist() == [2.0] * 6
+    for k in range(3, 12):  # wraps around: the last 5 ticks, oldest first
+        ring.push(k * 1e-3, np.full(6, float(k)))
+    a = ring.array()
+    assert a[:, 1].tolist() == [7.0, 8.0, 9.0, 10.0, 11.0] and np.allclose(a[:, 0], np.arange(7, 12) * 1e-3)

@@ -44,26 +44,32 @@ class Trace:
 
 class FtRing:
     """The last ``n`` ticks of the wrist F/T: rows [t (s), f (N), m (Nm)], the environment's wrench
-    on the tool at the TCP in base axes (``Observation.wrench_ext``). Written every tick (one row
-    copy, ≈ 1 µs), read once when a skill fails (core.exceptions.record)."""
+    on the tool at the TCP in base axes (``Observation.wrench_ext``). Written every tick, read
+    once when a skill fails (core.exceptions.record). It keeps each tick's own wrench array (the
+    observation's, never written again) and time in Python lists: two list stores a tick, where a
+    row copy into one array was three numpy calls (2.7 µs a tick beside mj_step, measured)."""
 
     def __init__(self, n: int = 1000):
-        self.buf = np.zeros((n, 7))
+        self.n = n
+        self._t: list[float] = [0.0] * n
+        self._w: list[np.ndarray | None] = [None] * n
         self.i = 0  # ticks written so far
 
     def push(self, t: float, wrench: np.ndarray) -> None:
-        row = self.buf[self.i % len(self.buf)]
-        row[0] = t
-        row[1:] = wrench
+        j = self.i % self.n
+        self._t[j] = t
+        self._w[j] = wrench
         self.i += 1
 
     def array(self) -> np.ndarray:
         """(k, 7) rows in time order, k = min(ticks written, n)."""
-        n = len(self.buf)
-        if self.i <= n:
-            return self.buf[:self.i].copy()
-        j = self.i % n
-        return np.concatenate((self.buf[j:], self.buf[:j]))
+        n, i = self.n, self.i
+        order = range(i) if i <= n else [*range(i % n, n), *range(i % n)]
+        out = np.zeros((len(order), 7))
+        for r, j in enumerate(order):
+            out[r, 0] = self._t[j]
+            out[r, 1:] = self._w[j]
+        return out
 
 
 class SkillProgram:
@@ -164,8 +170,8 @@ class SkillProgram:
             self.root.stop(Status.INVALID)
 
     def _check(self, obs: Observation) -> str | None:
-        w = obs.wrench_ext[:3]
-        f = math.sqrt(w.dot(w))  # .dot, not @: numpy's matmul costs twice as much on 3-vectors
+        fx, fy, fz, _, _, _ = obs.wrench_ext.tolist()  # one numpy call: a slice and a dot were two
+        f = math.sqrt(fx * fx + fy * fy + fz * fz)
         ff = self.f_filtered = self._f_filter.update(f)
         m = self.metrics
         if f > m.max_force:
@@ -176,8 +182,8 @@ class SkillProgram:
             return "timeout"
         if ff > self.force_limit:
             return "force_limit"
-        v = obs.dyn.v_tcp[:3]
-        sp = float(v.dot(v))
+        vx, vy, vz, _, _, _ = obs.dyn.v_tcp.tolist()
+        sp = vx * vx + vy * vy + vz * vz
         if not sp <= self.v_limit * self.v_limit:  # also catches NaN
             return "instability"
         return self.guard(obs)
