@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from core.cell.guard import GuardConfig, InstabilityGuard
-from core.cell.telemetry import COLUMNS, INFO_FIELDS, TelemetryBuffer
+from core.cell.telemetry import INFO_FIELDS, TelemetryBuffer
 from core.robot_model import ModelMismatch, RobotModel
 from models.panda import TORQUE_LIMITS, VELOCITY_LIMITS
 from models.workcell import SceneConfig, build_workcell
