@@ -39,13 +39,16 @@ def _trial(method: str) -> tuple[float, dict[str, float], str]:
 
 
 def _wiping_frames(n: int = 20, t_run: float = 10.0) -> list[tuple[object, object]]:
-    """The last ``n`` (depth frame, TCP position at its capture time) pairs of a wiping run on
-    which the estimate finds the surface (frames from the approach see none and cost little)."""
+    """The last ``n`` (depth frame, contact point at its capture time) pairs of a wiping run on
+    which the estimate finds the surface (frames from the approach see none and cost little).
+    The contact point is the skill's own (the TCP less the pad's compression, WipingSkill.
+    contact_point): seeded at the uncompressed pad's tip instead, the region growing found the
+    surface in 1 frame of 30 where the skill found it in every frame after contact."""
     tcp: dict[int, object] = {}
     frames: list = []
 
     def keep(sim, prog):
-        tcp[round(sim.t * 1000)] = sim.last_obs.dyn.p_tcp.copy()
+        tcp[round(sim.t * 1000)] = prog.contact_point()
         f = sim.depth
         if f is not None and (not frames or frames[-1] is not f):
             frames.append(f)
