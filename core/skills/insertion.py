@@ -28,6 +28,7 @@ from core.estimation.contact_state import ContactState, ContactStateEstimator
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
 from core.skills.insertion_params import DEPTH_GOAL, H_ABOVE, TILT_SCALE, InsertionParams
+from core.skills.nodes import Leaf, Repeat
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from core.skills.spiral_search import SpiralSearch, SpiralSearchParams
@@ -45,7 +46,7 @@ def wiggle_wrench_ee(p: InsertionParams, t: float) -> list[float]:
             p.a_rz * s(tp * p.f_rz + p.phi_rz)]
 
 
-class Aligned(py_trees.behaviour.Behaviour):
+class Aligned(Leaf):
     """Condition: the contact state estimator says Aligned."""
 
     def __init__(self, ctx, name: str = "Aligned?"):
@@ -56,7 +57,7 @@ class Aligned(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if self.ctx.estimator.state == ContactState.ALIGNED else Status.FAILURE
 
 
-class Wiggle(py_trees.behaviour.Behaviour):
+class Wiggle(Leaf):
     """Lissajous feed-forward wrench (eq. 3) on the insertion impedance; SUCCESS once inserted."""
 
     def __init__(self, ctx, name: str = "Wiggle"):
@@ -70,7 +71,7 @@ class Wiggle(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if c.inserted() else Status.RUNNING
 
 
-class Push(py_trees.behaviour.Behaviour):
+class Push(Leaf):
     """Keep the last feed-forward wrench (A.1 §II-B) and push on; SUCCESS once inserted."""
 
     def __init__(self, ctx, name: str = "Push"):
@@ -90,7 +91,7 @@ def _pre_insertion(ctx) -> list[py_trees.behaviour.Behaviour]:
 def build_bt(ctx) -> py_trees.behaviour.Behaviour:
     fallback = py_trees.composites.Selector("Fallback", memory=False, children=[Aligned(ctx), Wiggle(ctx)])
     loop = py_trees.composites.Sequence("Loop", memory=False, children=[fallback, Push(ctx)])
-    repeat = py_trees.decorators.Repeat("Repeat", child=loop, num_success=1)
+    repeat = Repeat("Repeat", child=loop, num_success=1)
     return py_trees.composites.Sequence("Insertion", memory=True, children=[*_pre_insertion(ctx), repeat])
 
 

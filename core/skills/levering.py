@@ -23,11 +23,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import py_trees
 from py_trees.common import Status
 
 from core.skills.constrained import ConstrainedSkill
 from core.skills.levering_params import LeveringParams
+from core.skills.nodes import Leaf
 from models.fixtures import LEVER_ARM, LID_MAX_ANGLE, TAIL_DROP, lever_pose
 
 #: the 3 mm blade rests on the tilted tail with its hinge-side edge: the push point's lever arm is
@@ -36,7 +36,7 @@ _R_EDGE = LEVER_ARM - 0.0015  # m
 _THETA = np.linspace(0.0, LID_MAX_ANGLE + 0.2, 400)  # rad, the table's angles
 
 
-class Lever(py_trees.behaviour.Behaviour):
+class Lever(Leaf):
     """Periodic sweep and constant push (eq. 25); SUCCESS when the lid is open."""
 
     def __init__(self, ctx, name: str = "Lever"):

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import py_trees
 from py_trees.common import Status
 
 from core.control.impedance import CartesianImpedance, CartesianImpedanceParams
 from core.control.task_space import NullSpaceParams
+from core.skills.nodes import Leaf
 
 #: The posture spring every skill's impedance uses in the null space (Nm/rad, Nms/rad). The static
 #: projector: with the dynamically consistent one the posture spring leaves the peg 0.2 mm off the
@@ -38,7 +38,7 @@ def min_jerk(s: float) -> float:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
-class Approach(py_trees.behaviour.Behaviour):
+class Approach(Leaf):
     """Move the TCP on a min-jerk path to ``ctx.approach_pose`` = (p m, R) with stiffness
     ``ctx.K_approach`` (6,), no F_ff (A.1 §II-B). SUCCESS once the path is done and the TCP is
     within ``tol`` m of the goal and slower than 0.02 m/s."""
@@ -76,7 +76,7 @@ class Approach(py_trees.behaviour.Behaviour):
         return Status.RUNNING
 
 
-class Contact(py_trees.behaviour.Behaviour):
+class Contact(Leaf):
     """Descend along ``ctx.axis_in`` (unit, base) from the approach pose at ``ctx.v_contact`` m/s
     until the axial contact force exceeds ``ctx.f_contact`` N or the TCP is already ``ctx.eps_in``
     m past the entry (it went straight in); stiffness ``ctx.K_approach``, no F_ff. FAILURE if the

@@ -19,8 +19,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import py_trees
 from py_trees.common import Status
+
+from core.skills.nodes import Leaf
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ def _normal_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axis, e1)
 
 
-class SpiralSearch(py_trees.behaviour.Behaviour):
+class SpiralSearch(Leaf):
     """After Contact: spiral the lateral target around ``ctx.p_hole``, pushing ``push`` N along
     ``ctx.axis_in``. SUCCESS once the TCP is ``drop`` m deeper than where the spiral started;
     then ``ctx.on_hole_found()`` (the skill re-centres its hole target on where the peg went

@@ -50,6 +50,7 @@ from py_trees.common import Status
 
 from core.observation import Observation
 from core.skills.constrained import ConstrainedSkill
+from core.skills.nodes import Leaf
 from core.skills.primitives import Approach, Contact
 from core.skills.unscrewing_params import UnscrewingParams
 from models.fixtures import screw_pose
@@ -57,7 +58,7 @@ from models.fixtures import screw_pose
 BIT_DISENGAGED = "bit_disengaged"
 
 
-class Unscrew(py_trees.behaviour.Behaviour):
+class Unscrew(Leaf):
     """Hold the axis and push (eq. 27); SUCCESS when the screw is out, FAILURE when the bit has
     lost the head."""
 
@@ -77,7 +78,7 @@ class Unscrew(py_trees.behaviour.Behaviour):
         return Status.RUNNING
 
 
-class BitOnHead(py_trees.behaviour.Behaviour):
+class BitOnHead(Leaf):
     """SUCCESS unless the bit was found off the head and has not been re-seated."""
 
     def __init__(self, ctx, name: str = "Bit on head?"):

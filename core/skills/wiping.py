@@ -37,6 +37,7 @@ from core.estimation.filters import BlackmanFilter
 from core.estimation.region_growing import RegionGrowingParams
 from core.estimation.surface import estimate_surface, estimate_surface_patch
 from core.observation import Observation
+from core.skills.nodes import Leaf
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from core.skills.wiping_params import WipingParams
@@ -44,7 +45,7 @@ from models.fixtures import surface_height, wipe_start_pose
 from models.tools import PAD_STIFFNESS, PAD_TRAVEL
 
 
-class Wipe(py_trees.behaviour.Behaviour):
+class Wipe(Leaf):
     """The A.2 §IV policy x_d(t) in the start frame; SUCCESS after ``duration`` s."""
 
     def __init__(self, ctx, name: str = "Wipe"):
@@ -66,7 +67,7 @@ class Wipe(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if t >= p.duration else Status.RUNNING
 
 
-class Align(py_trees.behaviour.Behaviour):
+class Align(Leaf):
     """Feed the camera's surface estimate (eq. 14–16) to the UFIC at ``camera_rate_hz``; never ends.
 
     The segment is grown from the contact point — the TCP where it was when the frame was
