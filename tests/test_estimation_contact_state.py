@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from core.estimation.contact_state import ContactState, ContactStateConfig, ContactStateEstimator
+from core.estimation.contact_state import ContactState, ContactStateConfig, ContactStateEstimator, PeakDetector
 from core.estimation.filters import BlackmanFilter, MovingZScore, blackman_window
 
 DT = 0.001
@@ -138,3 +138,22 @@ def test_incremental_filter_stays_exact_over_a_long_run_and_per_channel():
     two = [g.update((a, -2 * a)) for a in x[:500]]
     np.testing.assert_allclose([t[0] for t in two], out[:500], atol=1e-13)
     np.testing.assert_allclose([t[1] for t in two], -2 * np.array(out[:500]), atol=1e-13)
+
+
+@pytest.mark.parametrize("half_window", [1, 2, 15])
+def test_peak_detector_reports_what_a_full_scan_finds(half_window):
+    """The neighbour pre-check is a shortcut only: every report equals the full-window test."""
+    rng = np.random.default_rng(half_window)
+    x = np.concatenate([np.cumsum(rng.normal(0, 0.02, 3000)),  # smooth-ish: few local maxima
+                        rng.normal(0, 0.1, 3000), np.repeat(rng.normal(0, 1, 300), 10)])  # noise, plateaus
+    det, n, found = PeakDetector(half_window, 0.05), 2 * half_window + 1, 0
+    for k, v in enumerate(x):
+        got = det.update(float(v))
+        want = False
+        if k >= n:  # the detector reports once its window is full, m samples late
+            w = x[k - n + 1:k + 1]
+            c = w[half_window]
+            want = bool(c >= w.max() and c - w.min() >= 0.05)
+        assert got == want, k
+        found += got
+    assert found > 20

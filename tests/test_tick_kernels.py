@@ -155,6 +155,23 @@ def test_rotation_log_is_pinocchios_log3():
         assert np.abs(out - pin.log3(E)).max() < tol, (th, out, pin.log3(E))
 
 
+def test_pose_along_is_numpy_and_pinocchios_exp3():
+    from core.control.pose import pose_along
+    rng = np.random.default_rng(5)
+    p, R = np.empty(3), np.empty((3, 3))
+    for k in range(500):
+        p0, dp = rng.normal(size=3), rng.normal(size=3) * 0.3
+        R0 = pin.exp3(rng.normal(size=3))
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        # angles across exp3's two branches: its series below θ = 1e-4 rad, the closed form above
+        rot = u * (rng.uniform(0.0, 3.0) if k % 4 else 10.0 ** rng.uniform(-9, -3))
+        s = rng.uniform(0.0, 1.0) if k % 5 else float(k % 2)
+        pose_along(p0, dp, R0, rot, s, p, R)
+        assert np.array_equal(p, p0 + s * dp)
+        assert np.abs(R - pin.exp3(s * rot).dot(R0)).max() < 1e-15 * 4, (k, s, rot)
+
+
 def _impedance_reference(law, obs, p_d, R_d, twist, f_ee, w_base):
     """A.1 eq. 2 written with numpy and pinocchio from the law's gains and refreshed terms."""
     dyn = obs.dyn
@@ -222,11 +239,12 @@ def test_inertia_refresh_is_the_numpy_expressions(projector):
 def test_a_skills_kernels_are_ready_before_its_first_tick():
     # the Simulator warms them (compiled or loaded from numba's cache), so no skill's first tick
     # waits for a compile: each has its one C-ordered specialization already
+    from core.control.pose import pose_along
     from core.control.task_space import _inertia_terms, impedance_law
     from core.estimation.filters import _fir_step, _fir_step_channels
     from core.skills.runner import simulate
     Simulator(SceneConfig.for_task("free"), SimOptions())
-    kernels = (_inertia_terms, impedance_law, _fir_step, _fir_step_channels)
+    kernels = (_inertia_terms, impedance_law, pose_along, _fir_step, _fir_step_channels)
     assert all(len(k.signatures) == 1 for k in kernels)
-    simulate("insertion", {"object": "A"}, max_time=0.5)  # the law, its refresh and a filter at work
+    simulate("insertion", {"object": "A"}, max_time=0.5)  # the law, its refresh, the path, a filter at work
     assert all(len(k.signatures) == 1 for k in kernels)  # the calls were the warmed ones

@@ -107,9 +107,11 @@ def _warm_kernels() -> None:
     """Once per process: the kernels a skill first calls mid-run (its control law, the filters)
     compiled or loaded before any loop runs, not in the 1 kHz tick that first needs them."""
     if not _WARM:
+        from core.control.pose import warm_kernels as pose_kernels
         from core.control.task_space import warm_kernels as control_kernels
         from core.estimation.filters import warm_kernels as filter_kernels
         control_kernels()
+        pose_kernels()
         filter_kernels()
         _WARM.append(True)
 

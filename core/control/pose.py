@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from core.control.limits import check_force_target
+from core.jit import kernel
 from core.observation import Observation
 
 
@@ -80,6 +81,37 @@ def align_to_normal(R_ee: np.ndarray, normal: np.ndarray) -> np.ndarray:
     rx = rx / n
     ry = np.cross(rz, rx)  # eq. 26
     return np.column_stack((rx, ry, rz))  # eq. 27
+
+
+@kernel
+def pose_along(p0, dp, R0, rot, s, p, R):
+    """The pose a fraction ``s`` along the path from (``p0`` m, ``R0``) by (``dp`` m, ``rot`` rad),
+    base frame, into ``p`` (3,) and ``R`` (3, 3): p = p0 + s·dp, R = exp3(s·rot)·R0. exp3 in
+    pinocchio's form, cos θ I + (1 − cos θ)/θ² ω ωᵀ + sin θ/θ [ω]×, with its Taylor series for
+    θ² ≤ 1e-8 (tests/test_tick_kernels.py: within round-off of pinocchio). Compiled: in numpy and
+    pinocchio the same took 6–9 µs a tick beside mj_step, every tick of an approach."""
+    for i in range(3):
+        p[i] = p0[i] + s * dp[i]
+    w0, w1, w2 = s * rot[0], s * rot[1], s * rot[2]
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
+    if t2 > 1e-8:
+        t = math.sqrt(t2)
+        diag, a_x, a_xx = math.cos(t), math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    else:
+        diag, a_x, a_xx = 1.0 - 0.5 * t2, 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    E = np.empty((3, 3))
+    E[0, 0], E[0, 1], E[0, 2] = diag + a_xx * w0 * w0, a_xx * w0 * w1 - a_x * w2, a_xx * w0 * w2 + a_x * w1
+    E[1, 0], E[1, 1], E[1, 2] = a_xx * w1 * w0 + a_x * w2, diag + a_xx * w1 * w1, a_xx * w1 * w2 - a_x * w0
+    E[2, 0], E[2, 1], E[2, 2] = a_xx * w2 * w0 - a_x * w1, a_xx * w2 * w1 + a_x * w0, diag + a_xx * w2 * w2
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = E[i, 0] * R0[0, j] + E[i, 1] * R0[1, j] + E[i, 2] * R0[2, j]
+
+
+def warm_kernels() -> None:
+    """Compile or load :func:`pose_along` now, not at an approach's first tick (see
+    core.control.task_space.warm_kernels)."""
+    pose_along(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), 0.5, np.empty(3), np.empty((3, 3)))
 
 
 def blend_rotation(R_init: np.ndarray, R_goal: np.ndarray, zeta: float) -> np.ndarray:

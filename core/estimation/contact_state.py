@@ -33,6 +33,11 @@ class ContactState(str, Enum):
     ALIGNED = "Aligned"
 
 
+#: the states as module constants for the 1 kHz update: an Enum member lookup costs 0.13 µs on
+#: Python 3.11, a global 0.01 µs
+SEARCHING, STUCK, UNSTUCK, ALIGNED = ContactState
+
+
 @dataclass(frozen=True)
 class ContactStateConfig:
     dt: float = 0.001  # s, sample period
@@ -69,7 +74,12 @@ class PeakDetector:
         if self._count < n:
             self._count += 1
             return False
-        centre = buf[(self._i + self.m) % n]  # oldest is at _i; centre is m after it
+        j = (self._i + self.m) % n  # oldest is at _i; the centre is m after it
+        centre = buf[j]
+        # its two neighbours first: a smooth signal is rarely above both, and the scans of all
+        # 2m+1 samples cost 1.2 µs a tick (the answer is the same: a maximum of all is one of 3)
+        if centre < buf[j - 1] or centre < buf[j + 1 - n]:
+            return False
         return centre >= max(buf) and centre - min(buf) >= self.prominence
 
 
@@ -109,22 +119,22 @@ class ContactStateEstimator:
         if self.depth0 is None:
             self.depth0 = depth
         # maxima only count after the peg came loose, so the detector runs in Unstuck only
-        peak = self._peak.update(f) if self.state == ContactState.UNSTUCK else False
-        if self.state == ContactState.SEARCHING:
+        peak = self._peak.update(f) if self.state == UNSTUCK else False
+        if self.state == SEARCHING:
             if x - self.depth0 > c.search_eps:
-                self._set(t, ContactState.STUCK)  # searching success
+                self._set(t, STUCK)  # searching success
                 self.zscore = self._z.score(x)
         else:
             self.zscore = self._z.score(x)  # eq. 7
-            if self.state == ContactState.STUCK and self.zscore > c.z_threshold:
-                self._set(t, ContactState.UNSTUCK)
+            if self.state == STUCK and self.zscore > c.z_threshold:
+                self._set(t, UNSTUCK)
                 self.v_ref = 0.0  # until aligned: stuck again only if the peg moves back
                 self._peak.reset()
-            elif self.state == ContactState.UNSTUCK and peak:
-                self._set(t, ContactState.ALIGNED)
+            elif self.state == UNSTUCK and peak:
+                self._set(t, ALIGNED)
                 self.v_ref = c.alpha * v
-            elif self.state != ContactState.STUCK and v < self.v_ref:
-                self._set(t, ContactState.STUCK)  # got stuck
+            elif self.state != STUCK and v < self.v_ref:
+                self._set(t, STUCK)  # got stuck
         self._z.push(x)  # add x_z into the z-score buffer
         return self.state
 

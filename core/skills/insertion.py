@@ -24,11 +24,11 @@ import py_trees
 from py_trees.common import Status
 
 from core.control.integral import PoseIntegral, PoseIntegralParams
-from core.estimation.contact_state import ContactState, ContactStateEstimator
+from core.estimation.contact_state import ALIGNED, SEARCHING, ContactState, ContactStateEstimator
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
 from core.skills.insertion_params import DEPTH_GOAL, H_ABOVE, TILT_SCALE, InsertionParams
-from core.skills.nodes import Leaf, Repeat
+from core.skills.nodes import FAILURE, RUNNING, SUCCESS, Leaf, Repeat
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from core.skills.spiral_search import SpiralSearch, SpiralSearchParams
@@ -54,7 +54,7 @@ class Aligned(Leaf):
         self.ctx = ctx
 
     def update(self) -> Status:
-        return Status.SUCCESS if self.ctx.estimator.state == ContactState.ALIGNED else Status.FAILURE
+        return SUCCESS if self.ctx.estimator.state == ALIGNED else FAILURE
 
 
 class Wiggle(Leaf):
@@ -68,7 +68,7 @@ class Wiggle(Leaf):
         c = self.ctx
         c.F_ff_ee = wiggle_wrench_ee(c.wiggle_params, c.t - c.t_contact)
         c.insertion_command()
-        return Status.SUCCESS if c.inserted() else Status.RUNNING
+        return SUCCESS if c.inserted() else RUNNING
 
 
 class Push(Leaf):
@@ -80,7 +80,7 @@ class Push(Leaf):
 
     def update(self) -> Status:
         self.ctx.insertion_command()
-        return Status.SUCCESS if self.ctx.inserted() else Status.RUNNING
+        return SUCCESS if self.ctx.inserted() else RUNNING
 
 
 def _pre_insertion(ctx) -> list[py_trees.behaviour.Behaviour]:
@@ -195,7 +195,7 @@ class InsertionSkill(SkillProgram):
         K_xyz, K_r (Table I, set in on_contact); F_ff = ``F_ff_ee`` (EE axes, the last wiggle)."""
         p = self.params
         d = self.depth()
-        searching = self.estimator.state == ContactState.SEARCHING and d < self.eps_in  # on the board
+        searching = self.estimator.state == SEARCHING and d < self.eps_in  # on the board
         rate = p.v_search if searching else p.v_push
         self.depth_d = min(self.depth_d + rate * 1e-3, d + p.e_push_max)
         self.p_d = self.p_hole + self.depth_d * self.axis_in
@@ -217,7 +217,7 @@ class InsertionSkill(SkillProgram):
         self._f_axial = -(fx * ax + fy * ay + fz * az)  # F_ext against insertion, N
         fx, fy, fz = self.impedance.wrench.tolist()[:3]
         F_r = fx * ax + fy * ay + fz * az  # eq. 8: the robot's force on the object, N
-        if self.estimator.state == ContactState.SEARCHING:  # only the search stop reads it
+        if self.estimator.state == SEARCHING:  # only the search stop reads it
             self._push_f = self._push_filter.update(F_r)  # eq. 6
         if self.t_contact is not None:
             self.estimator.update(self.t, self._depth, self._speed, F_r - self._f_axial)  # eq. 9
@@ -227,8 +227,8 @@ class InsertionSkill(SkillProgram):
         # entry): stop at 10 N in z. Checked on the robot's axial push F_r, which a resting peg
         # balances on average: the measured axial force swings by tens of N while the wiggle
         # torques rock the peg on the rim (object C: ±60 N raw, > 10 N even filtered).
-        if (self.t_contact is not None or self.root.children[1].status == Status.RUNNING) and \
-                self.estimator.state == ContactState.SEARCHING and self._depth < self.eps_in and \
+        if (self.t_contact is not None or self.root.children[1].status == RUNNING) and \
+                self.estimator.state == SEARCHING and self._depth < self.eps_in and \
                 self._push_f > self.params.f_search_stop:
             return "search_force_limit"
         return None
@@ -247,9 +247,9 @@ class InsertionSkill(SkillProgram):
         """The approach's path is done (it settles) or Contact descends: the reference is at rest or
         slow (v_contact), so the integral sees the friction's offset, not a tracking lag."""
         approach, contact = self.root.children[0], self.root.children[1]
-        if contact.status == Status.RUNNING:
+        if contact.status == RUNNING:
             return True
-        return approach.status == Status.RUNNING and self.t - approach.t_begin >= approach.T
+        return approach.status == RUNNING and self.t - approach.t_begin >= approach.T
 
     def goal_position(self) -> np.ndarray:
         return self.p_goal  # the TCP fully inserted

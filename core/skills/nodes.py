@@ -21,7 +21,9 @@ import py_trees
 from py_trees import logging as _log
 from py_trees.common import Status
 
-_RUNNING, _SUCCESS, _FAILURE, _INVALID = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
+#: the statuses as module constants, for the code that runs every tick: looking up an Enum's
+#: member costs 0.13 µs on Python 3.11 (a descriptor), a global 0.01 µs
+RUNNING, SUCCESS, FAILURE, INVALID = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
 _INFO = _log.Level.INFO
 
 
@@ -31,7 +33,7 @@ def _checked(node: py_trees.behaviour.Behaviour, status: object) -> Status:
     if type(status) is Status:
         return status
     node.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{status}][{node.name}]")
-    return _INVALID
+    return INVALID
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -42,10 +44,10 @@ class Leaf(py_trees.behaviour.Behaviour):
         if _log.level < _INFO:  # py_trees' own test for its debug messages
             yield from super().tick()
             return
-        if self.status != _RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         status = _checked(self, self.update())
-        if status != _RUNNING:
+        if status != RUNNING:
             self.stop(status)
         self.status = status
         yield self
@@ -67,11 +69,11 @@ class Repeat(py_trees.decorators.Repeat):
         if _log.level < _INFO:
             yield from super().tick()
             return
-        if self.status != _RUNNING:
+        if self.status != RUNNING:
             self.initialise()
         yield from self.decorated.tick()
         status = _checked(self, self.update())
-        if status != _RUNNING:
+        if status != RUNNING:
             self.stop(status)
         self.status = status
         yield self
@@ -80,9 +82,9 @@ class Repeat(py_trees.decorators.Repeat):
         if _log.level < _INFO:
             return super().update()
         child = self.decorated.status
-        if child == _FAILURE:
-            return _FAILURE
-        if child == _SUCCESS:
+        if child == FAILURE:
+            return FAILURE
+        if child == SUCCESS:
             self.success += 1
-            return _SUCCESS if self.success == self.num_success else _RUNNING
-        return _RUNNING
+            return SUCCESS if self.success == self.num_success else RUNNING
+        return RUNNING

@@ -14,8 +14,9 @@ import pinocchio as pin
 from py_trees.common import Status
 
 from core.control.impedance import CartesianImpedance, CartesianImpedanceParams
+from core.control.pose import pose_along
 from core.control.task_space import NullSpaceParams
-from core.skills.nodes import Leaf
+from core.skills.nodes import FAILURE, RUNNING, SUCCESS, Leaf
 
 #: The posture spring every skill's impedance uses in the null space (Nm/rad, Nms/rad). The static
 #: projector: with the dynamically consistent one the posture spring leaves the peg 0.2 mm off the
@@ -63,17 +64,16 @@ class Approach(Leaf):
 
     def update(self) -> Status:
         c = self.ctx
-        s = min_jerk((c.t - self.t_begin) / self.T)
-        c.p_d = self.p0 + s * self.dp
-        c.R_d = pin.exp3(s * self.rot).dot(self.R0)  # .dot: numpy's matmul costs twice as much per call
+        c.p_d, c.R_d = np.empty(3), np.empty((3, 3))  # fresh each tick: a reader may keep the last
+        pose_along(self.p0, self.dp, self.R0, self.rot, min_jerk((c.t - self.t_begin) / self.T), c.p_d, c.R_d)
         c.twist_d = None
         if c.t - self.t_begin < self.T:
-            return Status.RUNNING
+            return RUNNING
         d = c.obs.dyn
         e, v = d.p_tcp - self.p1, d.v_tcp[:3]
         if e.dot(e) < self.tol * self.tol and v.dot(v) < 0.02 * 0.02:  # np.linalg.norm: 2 µs each
-            return Status.SUCCESS
-        return Status.RUNNING
+            return SUCCESS
+        return RUNNING
 
 
 class Contact(Leaf):
@@ -102,8 +102,8 @@ class Contact(Leaf):
         if f_axial > c.f_contact or c.depth() > c.eps_in:
             c.twist_d = None
             c.on_contact()
-            return Status.SUCCESS
+            return SUCCESS
         if travel - c.h_above > c.contact_max_depth:
             c.tree_failure = "no_contact"
-            return Status.FAILURE
-        return Status.RUNNING
+            return FAILURE
+        return RUNNING

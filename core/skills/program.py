@@ -17,6 +17,7 @@ from py_trees.common import Status
 
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
+from core.skills.nodes import FAILURE, SUCCESS
 
 
 @dataclass
@@ -201,9 +202,9 @@ class SkillProgram:
                 kids = getattr(self.root, "children", ())
                 if child in kids:
                     self.phase_index = max(self.phase_index, kids.index(child))
-            if self.root.status == Status.SUCCESS:
+            if self.root.status == SUCCESS:
                 self._finish("succeeded", None)
-            elif self.root.status == Status.FAILURE:
+            elif self.root.status == FAILURE:
                 self._finish("failed", getattr(self, "tree_failure", None) or "tree_failure")
             else:
                 reason = self._check(obs)
