@@ -236,15 +236,36 @@ def test_inertia_refresh_is_the_numpy_expressions(projector):
         assert np.abs(ts.N - N).max() < 1e-8 and ts.N is not N_before
 
 
+def test_damping_and_posture_terms_are_the_numpy_expressions():
+    from core.control.task_space import NullSpace, NullSpaceParams, TaskSpace, damping_from_ratio, damping_rows
+    rng = np.random.default_rng(9)
+    KD = np.empty((2, 6))
+    null = NullSpace(NullSpaceParams(stiffness=10.0, damping=3.0))
+    ts = TaskSpace(1)
+    for _ in range(100):
+        K, zeta, lam = rng.uniform(10, 3000, 6), rng.uniform(0.1, 2.0, 6), rng.uniform(0.01, 5.0, 6)
+        damping_rows(K, zeta, lam, KD)
+        assert np.array_equal(KD, np.vstack((K, damping_from_ratio(K, zeta, lam))))  # bit for bit
+        q_dq = rng.normal(0, 1, 14)
+        null.start(q_dq[:7] + rng.normal(0, 0.3, 7))
+        A = rng.normal(size=(7, 7))
+        ts.N = A @ A.T  # a symmetric N, as the projectors are; a new array: a refresh
+        tau = null.torque(ts, q_dq)
+        law = null.law_matrix(ts)
+        ref = ts.N @ (10.0 * (null.q_n - q_dq[:7]) - 3.0 * q_dq[7:])
+        assert np.abs(tau - ref).max() < 1e-12 * max(1.0, np.abs(ref).max())
+        assert np.abs(law[:, :14] @ q_dq + law[:, 14] - ref).max() < 1e-12 * max(1.0, np.abs(ref).max())
+
+
 def test_a_skills_kernels_are_ready_before_its_first_tick():
     # the Simulator warms them (compiled or loaded from numba's cache), so no skill's first tick
     # waits for a compile: each has its one C-ordered specialization already
     from core.control.pose import pose_along
-    from core.control.task_space import _inertia_terms, impedance_law
+    from core.control.task_space import _inertia_terms, _null_law, damping_rows, impedance_law
     from core.estimation.filters import _fir_step, _fir_step_channels
     from core.skills.runner import simulate
     Simulator(SceneConfig.for_task("free"), SimOptions())
-    kernels = (_inertia_terms, impedance_law, pose_along, _fir_step, _fir_step_channels)
+    kernels = (_inertia_terms, impedance_law, damping_rows, _null_law, pose_along, _fir_step, _fir_step_channels)
     assert all(len(k.signatures) == 1 for k in kernels)
     simulate("insertion", {"object": "A"}, max_time=0.5)  # the law, its refresh, the path, a filter at work
     assert all(len(k.signatures) == 1 for k in kernels)  # the calls were the warmed ones

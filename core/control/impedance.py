@@ -25,7 +25,7 @@ import numpy as np
 from core.control import checks
 from core.control.limits import check_finite
 from core.control.pose import CartesianTarget
-from core.control.task_space import NullSpaceParams, TaskSpaceLaw, damping_from_ratio, impedance_law
+from core.control.task_space import NullSpaceParams, TaskSpaceLaw, damping_rows, impedance_law
 from core.observation import Observation
 
 Vec6 = tuple[float, float, float, float, float, float]
@@ -84,8 +84,9 @@ class CartesianImpedance(TaskSpaceLaw):
         self._update_damping()
 
     def _update_damping(self) -> None:
-        self.D = damping_from_ratio(self.K, self._zeta, self.ts.lam_ee_diag)
-        self._KD = np.vstack((self.K, self.D))
+        self._KD = np.empty((2, 6))  # new: a reader may keep the last
+        damping_rows(self.K, self._zeta, self.ts.lam_ee_diag, self._KD)
+        self.D = self._KD[1]
 
     def compute(self, obs: Observation, target: CartesianTarget) -> np.ndarray:
         # C order: the kernel is compiled for it (pinocchio hands out Fortran-ordered rotations)

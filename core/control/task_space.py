@@ -69,6 +69,28 @@ def damping_from_ratio(stiffness: np.ndarray, ratio: np.ndarray, lam_diag: np.nd
     return 2.0 * ratio * np.sqrt(stiffness * lam_diag)
 
 
+@kernel
+def damping_rows(K, zeta, lam_diag, KD):
+    """``KD`` (2, 6) = [K; D] with D as :func:`damping_from_ratio` (bit for bit: the same
+    operations in the same order). Compiled for the laws' refresh every 10–20 ticks, where the
+    numpy expression and its vstack cost 5 µs (measured, quiet)."""
+    for i in range(K.shape[0]):
+        KD[0, i] = K[i]
+        KD[1, i] = 2.0 * zeta[i] * math.sqrt(K[i] * lam_diag[i])
+
+
+@kernel
+def _null_law(N, k, d, q_n, law):
+    """``law`` (7, 15) = [−k N, −d N | N (k q_n)] (NullSpace.law_matrix); the sum left to right."""
+    for i in range(7):
+        acc = 0.0
+        for j in range(7):
+            law[i, j] = -(k * N[i, j])
+            law[i, 7 + j] = -(d * N[i, j])
+            acc += N[i, j] * (k * q_n[j])
+        law[i, 14] = acc
+
+
 def ee_errors(dyn: Dynamics, p_d: np.ndarray, R_d: np.ndarray, twist_d) -> tuple[list, list, list]:
     """(x̃_ee, ẋ̃_ee, R) as Python lists: x̃ = x − x_d (A.2 eq. 7) and ẋ̃ = ẋ − ẋ_d in EE axes
     (m, rad; m/s, rad/s), and the rows of R_tcp. The rotation error in EE axes is
@@ -274,8 +296,8 @@ class TaskSpace:
 class NullSpace:
     """τ_null = N (K_n (q_n − q) − D_n q̇), N from :class:`TaskSpace` (Nm).
 
-    Evaluated as N K_n q_n − [K_n N, D_n N] [q; q̇] with the bracket rebuilt when N is refreshed:
-    three numpy calls per tick instead of five."""
+    Evaluated as [−K_n N, −D_n N] [q; q̇] + N K_n q_n with the matrix rebuilt (one compiled call,
+    :func:`_null_law`; in numpy 9 µs) when N is refreshed: two numpy calls per tick, not five."""
 
     def __init__(self, params: NullSpaceParams):
         self.p = params
@@ -293,7 +315,7 @@ class NullSpace:
     def torque(self, ts: TaskSpace, q_dq: np.ndarray) -> np.ndarray:
         """``q_dq`` (14,): [q rad; q̇ rad/s] (Observation.q_dq)."""
         self._refresh(ts)
-        return self._c0 - self._A.dot(q_dq)
+        return self._minus_A.dot(q_dq) + self._c0
 
     def law_matrix(self, ts: TaskSpace) -> np.ndarray:
         """(7, 15) [−K_n N, −D_n N | N K_n q_n], τ_null = it · [q; q̇; 1], for the compiled laws
@@ -306,9 +328,9 @@ class NullSpace:
     def _refresh(self, ts: TaskSpace) -> None:
         if ts.N is not self._N_id:  # N was refreshed
             self._N_id = ts.N
-            self._c0 = ts.N.dot(self._k * self.q_n)
-            self._A = np.hstack((self._k * ts.N, self._d * ts.N))
-            self._law = np.hstack((-self._A, self._c0[:, None]))
+            self._law = np.empty((7, 15))
+            _null_law(ts.N, self._k, self._d, self.q_n, self._law)
+            self._minus_A, self._c0 = self._law[:, :14].copy(), self._law[:, 14].copy()  # contiguous for dot
 
 
 class TaskSpaceLaw:
@@ -342,3 +364,5 @@ def warm_kernels() -> None:
     z6 = np.zeros(6)
     impedance_law(np.zeros(3), np.eye(3), z6, J, np.zeros(3), np.eye(3), z6, np.zeros((2, 6)), z6, z6,
                   np.zeros(7), _NO_NULL, np.zeros(14), np.empty(25))
+    damping_rows(np.ones(6), np.ones(6), np.ones(6), np.empty((2, 6)))
+    _null_law(np.eye(7), 1.0, 1.0, np.zeros(7), np.empty((7, 15)))
