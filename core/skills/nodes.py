@@ -5,7 +5,7 @@ py_trees builds on every call.
 py_trees 2.6 formats a debug message in every ``tick`` and ``stop``, builds ``list(Status)`` to
 check each result, and ``Repeat.update`` writes a feedback message, whatever the log level. In
 the insertion tree (A.1 Fig. 2) that is 8 µs of its 15 µs a tick (``reconcell bench tree``, side
-by side); a whole trial ticks in ≈ 100 µs and its goal is 10× real time. The lifecycle is
+by side, 2026-12-22, quiet); a whole trial ticks in ≈ 100 µs and its goal is 10× real time. The lifecycle is
 py_trees' own: ``initialise`` when not RUNNING, ``update``, ``stop`` (→ ``terminate``) on a
 terminal status, then yield; ``tests/test_skills_nodes.py`` drives both kinds through the same
 random results and compares every call and status. With py_trees' log level at DEBUG the
@@ -22,7 +22,7 @@ from py_trees import logging as _log
 from py_trees.common import Status
 
 #: the statuses as module constants, for the code that runs every tick: looking up an Enum's
-#: member costs 0.13 µs on Python 3.11 (a descriptor), a global 0.01 µs
+#: member costs 0.13 µs on Python 3.11, a global 0.01 µs (measured)
 RUNNING, SUCCESS, FAILURE, INVALID = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
 _INFO = _log.Level.INFO
 
