@@ -1,9 +1,9 @@
 """``reconcell bench tree``: what one tick of the insertion behaviour tree costs in py_trees, built
 of the library's Behaviour and Repeat and of core.skills.nodes' Leaf and Repeat.
 
-The tree is A.1 Fig. 2's (Insertion ─ Approach, Contact, Repeat ─ Loop ─ Fallback[Aligned?,
-Wiggle], Push) in the state that takes most of a trial: Approach and Contact done, Aligned?
-failing, Wiggle running. The leaves' updates return a constant, so the figures are the tree's
+The tree is A.1 Fig. 2's as the skill builds it (core.skills.insertion.insertion_tree:
+Insertion ─ Approach, Contact, Repeat ─ Loop ─ Fallback[Aligned?, Wiggle], Push) in the state
+that takes most of a trial: Approach and Contact done, Aligned? failing, Wiggle running. The leaves' updates return a constant, so the figures are the tree's
 own machinery, not the skill's work. The two kinds alternate in rounds (this machine's speed
 varies from one second to the next); medians over the rounds. The last line is one JSON object.
 """
@@ -18,7 +18,8 @@ import time
 import py_trees
 from py_trees.common import Status
 
-from core.skills.nodes import Leaf, Repeat
+from core.skills.insertion import insertion_tree
+from core.skills.nodes import FAILURE, RUNNING, SUCCESS, Leaf, Repeat
 
 
 def _tree(base: type, repeat_cls: type) -> py_trees.behaviour.Behaviour:
@@ -30,12 +31,8 @@ def _tree(base: type, repeat_cls: type) -> py_trees.behaviour.Behaviour:
         def update(self) -> Status:
             return self.result
 
-    fallback = py_trees.composites.Selector("Fallback", memory=False,
-                                            children=[Const("Aligned?", Status.FAILURE), Const("Wiggle", Status.RUNNING)])
-    loop = py_trees.composites.Sequence("Loop", memory=False, children=[fallback, Const("Push", Status.RUNNING)])
-    repeat = repeat_cls("Repeat", child=loop, num_success=1)
-    root = py_trees.composites.Sequence("Insertion", memory=True,
-                                        children=[Const("Approach", Status.SUCCESS), Const("Contact", Status.SUCCESS), repeat])
+    root = insertion_tree([Const("Approach", SUCCESS), Const("Contact", SUCCESS)], Const("Aligned?", FAILURE),
+                          Const("Wiggle", RUNNING), Const("Push", RUNNING), repeat_cls)
     root.setup_with_descendants()
     for _ in range(3):
         root.tick_once()

@@ -17,10 +17,9 @@ tick) instead of costing two 7×7 inversions each millisecond.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
-
-import math
 
 import numpy as np
 import pinocchio as pin

@@ -88,11 +88,19 @@ def _pre_insertion(ctx) -> list[py_trees.behaviour.Behaviour]:
     return [Approach(ctx), Contact(ctx)] + ([SpiralSearch(ctx)] if ctx.spiral is not None else [])
 
 
+def insertion_tree(pre: list[py_trees.behaviour.Behaviour], aligned: py_trees.behaviour.Behaviour,
+                   wiggle: py_trees.behaviour.Behaviour, push: py_trees.behaviour.Behaviour,
+                   repeat: type = Repeat) -> py_trees.behaviour.Behaviour:
+    """A.1 Fig. 2 lower from its leaves: Insertion ─ *pre, Repeat ─ Loop ─ Fallback[aligned,
+    wiggle], push (``repeat``: the decorator's class; bench/bench_tree.py times py_trees' own)."""
+    fallback = py_trees.composites.Selector("Fallback", memory=False, children=[aligned, wiggle])
+    loop = py_trees.composites.Sequence("Loop", memory=False, children=[fallback, push])
+    return py_trees.composites.Sequence("Insertion", memory=True,
+                                        children=[*pre, repeat("Repeat", child=loop, num_success=1)])
+
+
 def build_bt(ctx) -> py_trees.behaviour.Behaviour:
-    fallback = py_trees.composites.Selector("Fallback", memory=False, children=[Aligned(ctx), Wiggle(ctx)])
-    loop = py_trees.composites.Sequence("Loop", memory=False, children=[fallback, Push(ctx)])
-    repeat = Repeat("Repeat", child=loop, num_success=1)
-    return py_trees.composites.Sequence("Insertion", memory=True, children=[*_pre_insertion(ctx), repeat])
+    return insertion_tree(_pre_insertion(ctx), Aligned(ctx), Wiggle(ctx), Push(ctx))
 
 
 def build_fsm(ctx) -> py_trees.behaviour.Behaviour:

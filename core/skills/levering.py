@@ -27,7 +27,7 @@ from py_trees.common import Status
 
 from core.skills.constrained import ConstrainedSkill
 from core.skills.levering_params import LeveringParams
-from core.skills.nodes import Leaf
+from core.skills.nodes import RUNNING, SUCCESS, Leaf
 from models.fixtures import LEVER_ARM, LID_MAX_ANGLE, TAIL_DROP, lever_pose
 
 #: the 3 mm blade rests on the tilted tail with its hinge-side edge: the push point's lever arm is
@@ -49,7 +49,7 @@ class Lever(Leaf):
         c.x_free[1] = p.B * math.sin(2 * math.pi * p.omega * t)  # eq. 25
         c.f_d = p.f_d
         following = c.f_meas > p.f_contact  # the tip still rides on the tail
-        return Status.SUCCESS if following and c.readout() > p.open_angle else Status.RUNNING
+        return SUCCESS if following and c.readout() > p.open_angle else RUNNING
 
 
 class LeveringSkill(ConstrainedSkill):

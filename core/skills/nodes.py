@@ -27,13 +27,17 @@ RUNNING, SUCCESS, FAILURE, INVALID = Status.RUNNING, Status.SUCCESS, Status.FAIL
 _INFO = _log.Level.INFO
 
 
-def _checked(node: py_trees.behaviour.Behaviour, status: object) -> Status:
-    """py_trees' rule: a result that is not a Status makes the node INVALID. A type test, as an
-    Enum with members has no subclasses (membership in a set of them hashes in Python)."""
-    if type(status) is Status:
-        return status
-    node.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{status}][{node.name}]")
-    return INVALID
+def _settle(node: py_trees.behaviour.Behaviour) -> None:
+    """The end of a tick, as py_trees': ``update``; a result that is not a Status makes the node
+    INVALID (a type test, as an Enum with members has no subclasses; membership in a set of them
+    hashes in Python); ``stop`` on a terminal status; then the status."""
+    status = node.update()
+    if type(status) is not Status:
+        node.logger.error(f"A behaviour returned an invalid status, setting to INVALID [{status}][{node.name}]")
+        status = INVALID
+    if status != RUNNING:
+        node.stop(status)
+    node.status = status
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -46,10 +50,7 @@ class Leaf(py_trees.behaviour.Behaviour):
             return
         if self.status != RUNNING:
             self.initialise()
-        status = _checked(self, self.update())
-        if status != RUNNING:
-            self.stop(status)
-        self.status = status
+        _settle(self)
         yield self
 
     def stop(self, new_status: Status) -> None:
@@ -72,10 +73,7 @@ class Repeat(py_trees.decorators.Repeat):
         if self.status != RUNNING:
             self.initialise()
         yield from self.decorated.tick()
-        status = _checked(self, self.update())
-        if status != RUNNING:
-            self.stop(status)
-        self.status = status
+        _settle(self)
         yield self
 
     def update(self) -> Status:

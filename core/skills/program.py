@@ -13,11 +13,10 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from py_trees.common import Status
 
 from core.estimation.filters import BlackmanFilter
 from core.observation import Observation
-from core.skills.nodes import FAILURE, SUCCESS
+from core.skills.nodes import FAILURE, INVALID, RUNNING, SUCCESS
 
 
 @dataclass
@@ -167,8 +166,8 @@ class SkillProgram:
         # failed (the Sequence keeps its failed child), i.e. where in the tree the run ended
         tip = self.root.tip()
         self._node_at_end = self._path(tip) if tip is not None else None
-        if self.root.status == Status.RUNNING:
-            self.root.stop(Status.INVALID)
+        if self.root.status == RUNNING:
+            self.root.stop(INVALID)
 
     def _check(self, obs: Observation) -> str | None:
         fx, fy, fz, _, _, _ = obs.wrench_ext.tolist()  # one numpy call: a slice and a dot were two

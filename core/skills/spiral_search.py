@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from py_trees.common import Status
 
-from core.skills.nodes import Leaf
+from core.skills.nodes import FAILURE, RUNNING, SUCCESS, Leaf
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ class SpiralSearch(Leaf):
         d = c.depth()
         if d - self.depth0 > sp.drop:
             c.on_hole_found()
-            return Status.SUCCESS
+            return SUCCESS
         # constant path speed: dθ = v·dt / r, the centre taken at half a pitch's radius
         dt, self.t_last = c.t - self.t_last, c.t
         r = sp.pitch * self.theta / (2.0 * math.pi)
@@ -86,11 +86,11 @@ class SpiralSearch(Leaf):
         r = sp.pitch * self.theta / (2.0 * math.pi)
         if r > sp.radius:
             c.tree_failure = "search_exhausted"
-            return Status.FAILURE
+            return FAILURE
         lateral = r * (math.cos(self.theta) * self.e1 + math.sin(self.theta) * self.e2)
         # the depth reference follows the peg: the push is the feed-forward alone, not a spring
         c.p_d = c.p_hole + lateral + d * c.axis_in
         c.R_d = c.approach_pose[1]
         c.twist_d = None
         c.F_ff_ee = [0.0, 0.0, sp.push, 0.0, 0.0, 0.0]  # EE z is axis_in (tool z down the hole)
-        return Status.RUNNING
+        return RUNNING

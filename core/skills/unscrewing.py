@@ -50,7 +50,7 @@ from py_trees.common import Status
 
 from core.observation import Observation
 from core.skills.constrained import ConstrainedSkill
-from core.skills.nodes import Leaf
+from core.skills.nodes import FAILURE, RUNNING, SUCCESS, Leaf
 from core.skills.primitives import Approach, Contact
 from core.skills.unscrewing_params import UnscrewingParams
 from models.fixtures import screw_pose
@@ -72,10 +72,10 @@ class Unscrew(Leaf):
         c.f_d = c.params.f_d
         if c.bit_lost():
             c.on_bit_lost()
-            return Status.FAILURE
+            return FAILURE
         if c.pushed and c.readout() >= c.params.rise_goal:
-            return Status.SUCCESS
-        return Status.RUNNING
+            return SUCCESS
+        return RUNNING
 
 
 class BitOnHead(Leaf):
@@ -86,7 +86,7 @@ class BitOnHead(Leaf):
         self.ctx = ctx
 
     def update(self) -> Status:
-        return Status.FAILURE if self.ctx.needs_reseat else Status.SUCCESS
+        return FAILURE if self.ctx.needs_reseat else SUCCESS
 
 
 class Lift(Approach):
@@ -122,7 +122,7 @@ class Recontact(Contact):
 
     def update(self) -> Status:
         s = super().update()
-        if s == Status.FAILURE:
+        if s == FAILURE:
             self.ctx.tree_failure = BIT_DISENGAGED
         return s
 

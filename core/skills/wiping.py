@@ -37,7 +37,7 @@ from core.estimation.filters import BlackmanFilter
 from core.estimation.region_growing import RegionGrowingParams
 from core.estimation.surface import estimate_surface, estimate_surface_patch
 from core.observation import Observation
-from core.skills.nodes import Leaf
+from core.skills.nodes import RUNNING, SUCCESS, Leaf
 from core.skills.primitives import Approach, Contact, skill_impedance
 from core.skills.program import SkillProgram
 from core.skills.wiping_params import WipingParams
@@ -64,7 +64,7 @@ class Wipe(Leaf):
         c.x_d = c.p0 + c.R0 @ local
         c.v_d = c.R0 @ np.array([B * w * math.cos(w * t), -B * w * math.sin(w * t) - p.drift, 0.0])
         c.wiping = True
-        return Status.SUCCESS if t >= p.duration else Status.RUNNING
+        return SUCCESS if t >= p.duration else RUNNING
 
 
 class Align(Leaf):
@@ -96,7 +96,7 @@ class Align(Leaf):
         # the stream runs at camera_rate_hz; the 1 ms slack keeps a frame that is due from waiting
         if not c.params.use_camera or f is None or f.t == self.frame_t or \
                 c.t - self.t_last < 1.0 / c.params.camera_rate_hz - 1e-3:
-            return Status.RUNNING
+            return RUNNING
         self.frame_t, self.t_last = f.t, c.t
         contact = self.contact_at(f.t)
         if c.params.region_growing:
@@ -109,7 +109,7 @@ class Align(Leaf):
             c.ufic.set_surface(est.normal_base, est.theta, est.curvature)
             c.theta, c.l_s = est.theta, est.curvature
             c.n_frames += 1
-        return Status.RUNNING
+        return RUNNING
 
 
 def build_tree(ctx) -> py_trees.behaviour.Behaviour:
