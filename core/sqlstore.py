@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from datetime import datetime, timezone
 
+from sqlalchemy import inspect, text
+
 
 def utcnow() -> datetime:
     return datetime.now(timezone.utc)
@@ -28,3 +30,18 @@ def sqlite_pragmas(dbapi_conn, _record) -> None:
     cur.execute("PRAGMA synchronous=FULL")
     cur.execute("PRAGMA foreign_keys=ON")
     cur.close()
+
+
+def add_missing_columns(engine, tables) -> None:
+    """A database made by an older version lacks the nullable columns added to ``tables`` since:
+    add them (``create_all`` makes missing tables, never missing columns)."""
+    insp = inspect(engine)
+    with engine.begin() as conn:
+        for table in tables:
+            if not insp.has_table(table.name):
+                continue
+            have = {c["name"] for c in insp.get_columns(table.name)}
+            for col in table.columns:
+                if col.name not in have and col.nullable:
+                    kind = col.type.compile(engine.dialect)
+                    conn.execute(text(f'ALTER TABLE "{table.name}" ADD COLUMN "{col.name}" {kind}'))

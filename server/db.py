@@ -17,7 +17,7 @@ import numpy as np
 from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, LargeBinary, String, Text, create_engine, event
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
-from core.sqlstore import sqlite_pragmas as _sqlite_pragmas, utcnow
+from core.sqlstore import add_missing_columns, sqlite_pragmas as _sqlite_pragmas, utcnow
 from server.settings import sqlite_path
 
 
@@ -178,7 +178,7 @@ class Database:
         if url.startswith("sqlite"):
             event.listen(self.engine, "connect", _sqlite_pragmas)
         Base.metadata.create_all(self.engine)
-        _add_missing_columns(self.engine)
+        add_missing_columns(self.engine, Base.metadata.sorted_tables)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
         self._lock = threading.Lock()  # SQLite has one writer; serialising here avoids busy retries
 
@@ -203,19 +203,3 @@ class Database:
 
     def close(self) -> None:
         self.engine.dispose()
-
-
-def _add_missing_columns(engine) -> None:
-    """A database made by an older version lacks the nullable columns added since: add them
-    (create_all makes missing tables, never missing columns)."""
-    from sqlalchemy import inspect, text
-    insp = inspect(engine)
-    with engine.begin() as conn:
-        for table in Base.metadata.sorted_tables:
-            if not insp.has_table(table.name):
-                continue
-            have = {c["name"] for c in insp.get_columns(table.name)}
-            for col in table.columns:
-                if col.name not in have and col.nullable:
-                    kind = col.type.compile(engine.dialect)
-                    conn.execute(text(f'ALTER TABLE "{table.name}" ADD COLUMN "{col.name}" {kind}'))

@@ -83,7 +83,7 @@ class Scripted:
     def poll(self, h):
         return h
 
-    def seen_offset(self):
+    def seen_offset(self, step):
         return (0.0, 0.007)
 
 
@@ -192,3 +192,61 @@ def test_the_shipped_step_context_model_is_used_only_where_it_beats_the_rule():
         tree = model.trees[step]
         hits = sum(str(tree.predict(np.array(r["x"])[None, :])[0]) == r["label"] for r in failed)
         assert hits / len(failed) > 0.8, (step, hits, len(failed))
+
+
+def test_a_strategy_is_built_from_corrections_of_the_same_variant():
+    kb = TaskKnowledge()
+    kb.add_correction("hca", "lever", "latch_stuck", {"f_d": 20.0}, variant="A")
+    kb.add_correction("hca", "lever", "latch_stuck", {"f_d": 21.0}, variant="A")
+    assert kb.strategy_for("lever", "latch_stuck", "B").params["f_d"] == pytest.approx(20.5)  # none of B's: all
+    assert kb.strategy_for("lever", "latch_stuck", "B").variant is None
+    kb.add_correction("hca", "lever", "latch_stuck", {"f_d": 28.0}, variant="B")
+    st = kb.strategy_for("lever", "latch_stuck", "B")
+    assert st.params["f_d"] == 28.0 and st.variant == "B" and st.n_corrections == 1
+    assert kb.strategy_for("lever", "latch_stuck", "A").params["f_d"] == pytest.approx(20.5)
+    assert kb.strategy_for("lever", "latch_stuck").n_corrections == 3
+
+
+def test_the_loop_stores_the_variant_with_the_operators_correction():
+    kb, op = TaskKnowledge(), PersonOperator("expert", seed=3)
+    status, _ = _run(Scripted(lambda step, p: step != "lever" or p["f_d"] > 16.0), kb, op)
+    assert status == "SUCCESS" and [c.variant for c in kb.corrections()] == ["A"]
+
+
+def test_a_knowledge_base_from_before_variants_opens_and_gains_the_column(tmp_path):
+    import sqlite3
+    url = f"sqlite:///{tmp_path / 'kb.sqlite'}"
+    with sqlite3.connect(tmp_path / "kb.sqlite") as c:  # the table as the version before made it
+        c.execute("CREATE TABLE kb_task_corrections (id INTEGER PRIMARY KEY, task VARCHAR(32), step VARCHAR(32), "
+                  "context VARCHAR(32), params JSON, operator VARCHAR(64), operator_time_s FLOAT, created_at DATETIME)")
+        c.execute("INSERT INTO kb_task_corrections (task, step, context, params, operator, operator_time_s) "
+                  "VALUES ('hca', 'lever', 'latch_stuck', '{\"f_d\": 22.0}', 'x', 1.0)")
+    kb = TaskKnowledge(url)
+    assert [(r.variant, r.params) for r in kb.corrections()] == [(None, {"f_d": 22.0})]
+    assert kb.strategy_for("lever", "latch_stuck", "B").params == {"f_d": 22.0}  # kept and still used
+    kb.add_correction("hca", "lever", "latch_stuck", {"f_d": 25.0}, variant="B")
+    assert kb.strategy_for("lever", "latch_stuck", "B").params == {"f_d": 25.0}
+    kb.close()
+
+
+def test_the_operator_sees_where_each_steps_target_is_with_the_devices_yaw():
+    """The gap (the pin) sits pin_x in front of the device's origin: a yaw in the vise moves it
+    sideways by about pin_x · yaw, which a person looking at the gap sees; the battery, nearer the
+    origin, moves less."""
+    d = DeviceConfig("B", dx=0.001, dy=-0.001, yaw=math.radians(3.0))
+    gx, gy = hca.target_offset("gap", d)
+    assert gx == pytest.approx(0.001 + VARIANTS["B"].pin_x * (math.cos(d.yaw) - 1), abs=1e-9)
+    assert gy == pytest.approx(-0.001 + VARIANTS["B"].pin_x * math.sin(d.yaw), abs=1e-9)  # ≈ +2.9 mm
+    assert abs(hca.target_offset("battery", d)[1]) < abs(gy)
+    assert hca.HeadlessExecutor(d).seen_offset("pin") == (gx, gy)
+    with pytest.raises(KeyError, match="steps of hca"):
+        hca.target_offset("cut", d)
+
+
+def test_an_operator_never_pushes_a_lever_past_what_the_lid_takes():
+    from core.tasks.operator import PUSH_CAP
+    op = PersonOperator("novice", seed=0)
+    f = 14.0
+    for _ in range(5):  # a lid that never opens: each answer harder than the last, up to the cap
+        f = op.answer("lever", "latch_stuck", {"f_d": f}, (0.0, 0.0)).params["f_d"]
+    assert f == PUSH_CAP["lever"] < DAMAGE_FORCE["lid"]

@@ -38,7 +38,8 @@ from core.control.task_energy import CONSTANT_E0, TANK_PARAM, TankedProgram, spl
 from core.skills.registry import get_skill, parse_params
 from core.tasks.knowledge import TaskKnowledge
 from core.tasks.operator import PersonOperator
-from models.devices.hca import DAMAGE_FORCE, LID_OPEN_ANGLE, VARIANTS, DeviceConfig
+from models.devices.hca import (DAMAGE_FORCE, LID_OPEN_ANGLE, VARIANTS, DeviceConfig, battery_pose, lever_pose,
+                                pin_pose)
 from models.workcell import SceneConfig
 
 TASK = "hca"
@@ -93,6 +94,14 @@ def base_params(step: str, variant: str, overrides: dict | None = None) -> dict:
     return p
 
 
+def target_offset(step: str, device: DeviceConfig) -> tuple[float, float]:
+    """Where ``step``'s target on ``device`` sits off its nominal place, base x and y, m (truth:
+    for the simulated operator's eye and for judging)."""
+    pose = {"gap": pin_pose, "pin": pin_pose, "lever": lever_pose, "battery": battery_pose}[step_of(step).name]
+    d = pose(device.variant, device)[0] - pose(device.variant)[0]
+    return (float(d[0]), float(d[1]))
+
+
 # ---- sensed post-conditions and contexts -----------------------------------------------------------
 
 
@@ -136,7 +145,7 @@ class Executor(Protocol):
 
     def poll(self, handle: Any) -> dict | None: ...
 
-    def seen_offset(self) -> tuple[float, float]: ...
+    def seen_offset(self, step: str) -> tuple[float, float]: ...
 
 
 class HeadlessExecutor:
@@ -217,11 +226,11 @@ class HeadlessExecutor:
         self._note_peaks(st)
         return st
 
-    def seen_offset(self) -> tuple[float, float]:
-        """Where the device's pin truly is off its nominal place, m (what a person sees, before
-        their eye's error)."""
-        d = self.device
-        return (d.dx + d.misplaced[0], d.dy + d.misplaced[1])
+    def seen_offset(self, step: str) -> tuple[float, float]:
+        """Where ``step``'s target on the device (the pin in its gap, the lid's tail, the battery)
+        truly is off its nominal place in base x, y, m: what a person looking at it sees, before
+        their eye's error. The device's yaw in the vise moves each target by its own amount."""
+        return target_offset(step, self.device)
 
 
 # ---- the exception loop of one step --------------------------------------------------------------
@@ -303,7 +312,7 @@ class StepLoop:
                 self.belief["aim_dx"], self.belief["aim_dy"] = params.get("aim_dx", 0.0), params.get("aim_dy", 0.0)
             if resolution == "operator" and self.kb is not None:  # the correction worked: store it
                 self.kb.add_correction(TASK, self.step.name, self._op_ctx, self._op_params,
-                                       operator=self._op_who, operator_time_s=op_t)
+                                       operator=self._op_who, operator_time_s=op_t, variant=self.variant)
             self.record.status = "succeeded"
             self.on_change()
             return Status.SUCCESS
@@ -328,7 +337,7 @@ class StepLoop:
         if self.kb is not None and ctx not in self.tried_strategy:
             if ctx in ("gap_missed", "pin_missed") and not self.probes:
                 self.probes = self.kb.probe_aims(self.step.name, ctx)
-            s = None if self.probes else self.kb.strategy_for(self.step.name, ctx)
+            s = None if self.probes else self.kb.strategy_for(self.step.name, ctx, self.variant)
             if self.probes or s is not None:
                 if self.probes:
                     dx, dy = self.probes.pop(0)
@@ -345,7 +354,7 @@ class StepLoop:
             return None
         # the person corrects what they saw fail: the last attempt's parameters (a push that was not
         # enough is pushed harder again)
-        ans = self.op.answer(self.step.name, ctx, a.params, self.ex.seen_offset())
+        ans = self.op.answer(self.step.name, ctx, a.params, self.ex.seen_offset(self.step.name))
         self._op_ctx, self._op_params = ctx, ans.params
         self._op_who = ans.operator or getattr(self.op, "name", "")
         self.probes = []

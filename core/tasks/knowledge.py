@@ -5,7 +5,10 @@ knowledge_tables.KBBase), so they live in the same database as the insertion cor
 
 A stored strategy for (step, context) is the element-wise median of the stored corrections'
 numeric parameters (a robust summary of what operators did; a context whose corrections differ
-in kind, e.g. an aim offset per device, gets a probe pattern from them: ``probe_aims``).
+in kind, e.g. an aim offset per device, gets a probe pattern from them: ``probe_aims``). A
+correction remembers the device variant it was made on: a strategy is built from the corrections
+of the same variant when there are any (a latch of variant B needs another push than A's), else
+from all of the step's and context's.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, Stri
 from sqlalchemy.orm import Mapped, mapped_column, sessionmaker
 
 from core.exceptions.knowledge_tables import KBBase, utcnow
+from core.sqlstore import add_missing_columns
 
 
 class TaskCorrectionRow(KBBase):
@@ -27,6 +31,8 @@ class TaskCorrectionRow(KBBase):
     task: Mapped[str] = mapped_column(String(32))
     step: Mapped[str] = mapped_column(String(32), index=True)
     context: Mapped[str] = mapped_column(String(32), index=True)
+    #: the device variant the correction was made on (None: made before variants were stored)
+    variant: Mapped[str | None] = mapped_column(String(16), nullable=True)
     params: Mapped[dict] = mapped_column(JSON)
     operator: Mapped[str] = mapped_column(String(64), default="")
     operator_time_s: Mapped[float] = mapped_column(Float, default=0.0)
@@ -50,6 +56,7 @@ class TaskStrategy:
     context: str
     params: dict
     n_corrections: int
+    variant: str | None = None  # the variant whose corrections it was built from (None: all)
 
 
 class TaskKnowledge:
@@ -61,8 +68,10 @@ class TaskKnowledge:
             from sqlalchemy.pool import StaticPool  # one shared in-memory database for every thread
             kw["poolclass"] = StaticPool
         self.engine = create_engine(url, **kw)
-        for t in (TaskCorrectionRow.__table__, TaskUseRow.__table__):
+        tables = (TaskCorrectionRow.__table__, TaskUseRow.__table__)
+        for t in tables:
             t.create(self.engine, checkfirst=True)
+        add_missing_columns(self.engine, tables)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
         self._lock = threading.Lock()
 
@@ -70,9 +79,9 @@ class TaskKnowledge:
         self.engine.dispose()
 
     def add_correction(self, task: str, step: str, context: str, params: dict, operator: str = "",
-                       operator_time_s: float = 0.0) -> int:
+                       operator_time_s: float = 0.0, variant: str | None = None) -> int:
         with self._lock, self._sessions.begin() as s:
-            row = TaskCorrectionRow(task=task, step=step, context=context, params=dict(params),
+            row = TaskCorrectionRow(task=task, step=step, context=context, variant=variant, params=dict(params),
                                     operator=operator[:64], operator_time_s=float(operator_time_s))
             s.add(row)
             s.flush()
@@ -87,13 +96,17 @@ class TaskKnowledge:
                 q = q.where(TaskCorrectionRow.context == context)
             return list(s.scalars(q.order_by(TaskCorrectionRow.id)).all())
 
-    def strategy_for(self, step: str, context: str) -> TaskStrategy | None:
+    def strategy_for(self, step: str, context: str, variant: str | None = None) -> TaskStrategy | None:
+        """The stored strategy for (step, context): from ``variant``'s corrections if it has any,
+        else from all of them."""
         rows = self.corrections(step, context)
+        same = [r for r in rows if variant is not None and r.variant == variant]
+        rows = same or rows
         if not rows:
             return None
         keys = sorted({k for r in rows for k, v in r.params.items() if isinstance(v, (int, float))})
         med = {k: float(np.median([r.params[k] for r in rows if k in r.params])) for k in keys}
-        return TaskStrategy(step, context, med, len(rows))
+        return TaskStrategy(step, context, med, len(rows), variant if same else None)
 
     def probe_aims(self, step: str, context: str, n_dirs: int = 8) -> list[tuple[float, float]]:
         """Aim offsets (m, base) to probe for a context whose corrections were aim offsets: a ring at

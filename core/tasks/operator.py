@@ -10,7 +10,10 @@ source measured them for this cell):
   on the dashboard and walking up;
 * judging a device's offset in the vise by eye: σ ``eye_sigma`` m per axis (expert 0.8 mm,
   novice 1.5 mm), plus hand tremor σ ``tremor`` m (0.2 mm) when guiding the tool there;
-* how much harder a person pushes or how long they hold: uniform in the profile's range;
+* how much harder a person pushes or how long they hold: uniform in the profile's range, on the
+  push that failed, but never above ``PUSH_CAP`` N for the step: a person guiding a lever onto a
+  plastic lid feels it flex and stops short of breaking it (the cap is set from the lid's
+  measured peak load against its 50 N damage force, see ``PUSH_CAP``);
 * demonstration time: uniform in ``demo_s`` (guiding the tool by hand, 15–30 s).
 
 Ground truth enters only as what a person would see (the device's true offset, blurred by the eye).
@@ -33,6 +36,13 @@ class OperatorProfile:
     push_scale: tuple[float, float]  # × the step's force
     hold_s: tuple[float, float]  # s a stuck battery is held in pull
 
+
+#: N, the most a person pushes with the step's tool (see the module docstring). Measured on a
+#: variant-B lid still locked by its pin (the worst case: nothing gives), headless, 2026-12-24:
+#: lever f_d 26 N → lid peak 35 N, 30 N → 42 N, 38 N → 62 N; an unlocked lid (latch ×2.6) opens
+#: at a 22–23 N peak whatever the push. So 30 N stays under the lid's 50 N damage force; the pin
+#: (80 N) keeps the skill's own 38 N.
+PUSH_CAP = {"lever": 30.0, "pin": 38.0}
 
 PROFILES = {
     "expert": OperatorProfile("expert", 3.0, 0.0008, 0.0002, (15.0, 25.0), (1.7, 2.1), (5.0, 8.0)),
@@ -69,7 +79,7 @@ class PersonOperator:
                            "aim_dy": float(np.clip(seen_offset[1] + ey, -0.015, 0.015))}, t, "re-aimed by hand")
         if reason in ("pin_stuck", "latch_stuck", "force_limit", "timeout"):
             f = float(params.get("f_d", 10.0) * r.uniform(*p.push_scale))
-            return Answer({"f_d": min(f, 38.0)}, t, "pushed harder")
+            return Answer({"f_d": min(f, PUSH_CAP.get(step, 38.0))}, t, "pushed harder")
         if reason == "battery_stuck":
             return Answer({"t_hold": float(r.uniform(*p.hold_s))}, t, "held the pull longer")
         return Answer({}, t, "tried again")

@@ -123,7 +123,7 @@ class _Executor:
         self.sim_time += r["sim_time"]
         return r
 
-    def seen_offset(self):
+    def seen_offset(self, step: str):
         return (0.0, 0.0)  # the dashboard's operator looks for themselves
 
 
