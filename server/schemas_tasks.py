@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
 
 TaskRunStatus = Literal["queued", "running", "awaiting_operator", "succeeded", "failed", "aborted"]
 TASK_ACTIVE = ("queued", "running", "awaiting_operator")
@@ -48,11 +48,26 @@ class TaskRunCreate(BaseModel):
 
 
 class CorrectionIn(BaseModel):
-    """An operator's correction for the step awaiting one: the step skill's parameter values."""
+    """An operator's correction for the step awaiting one: the step skill's parameter values, or
+    a guided demonstration (``from_tool``: the operator guided the tool onto the step's target by
+    hand, a ``guidance`` run; where it is now gives the aim), or both."""
 
     model_config = ConfigDict(extra="forbid")
-    params: dict[str, Any] = Field(description="the step skill's parameters to change (e.g. aim_dx m, f_d N, t_hold s)")
+    params: dict[str, Any] = Field(default_factory=dict,
+                                   description="the step skill's parameters to change (e.g. aim_dx m, f_d N, t_hold s)")
+    from_tool: StrictBool = Field(False, description="aim where the operator guided the tool: aim_dx, aim_dy (m) are "
+                                  "the TCP's offset from the step's nominal target in base x, y; an active guidance "
+                                  "run is ended first")
     operator: str = Field("", max_length=64)
+
+    @model_validator(mode="after")
+    def _something(self):
+        if not self.params and not self.from_tool:
+            raise ValueError("a correction needs params (the step skill's parameter values) or from_tool: true "
+                             "(aim where the tool was guided)")
+        if self.from_tool and {"aim_dx", "aim_dy"} & set(self.params):
+            raise ValueError("from_tool sets aim_dx and aim_dy from the tool's place: leave them out of params")
+        return self
 
 
 class AttemptOut(BaseModel):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import time
 
+import numpy as np
 import pytest
 from websockets.sync.client import connect
 
@@ -126,6 +127,71 @@ def test_a_glued_battery_goes_to_the_operator_and_the_task_resumes(srv, client):
         assert out["device_state"]["battery_out"] == 1.0
         stored = srv.service.tasks.kb.corrections("battery", "battery_stuck")
         assert [c.params for c in stored] == [{"t_hold": 6.0}] and stored[0].operator == "test"
+    finally:
+        client.put("/api/cell", json={"mode": "realtime"})
+        client.delete(f"/api/faults/{f.json()['id']}")
+
+
+def test_a_missed_gap_is_shown_by_hand_and_the_task_resumes_aimed_there(srv, client):
+    """A guided demonstration (CorrectionIn.from_tool): the device is 7 mm off in the vise, the gap
+    step misses it and waits; the operator starts a guidance run, guides the tool over the pin
+    (here: the test plays the person and puts the tool where the pin truly is) and answers "use
+    the tool's place": the step aims at the tool's offset from the pin's nominal place, succeeds,
+    the task goes on, and the aim is stored as the gap's correction."""
+    from core.tasks import hca
+    from models.devices.hca import DeviceConfig
+
+    f = client.post("/api/faults", json={"kind": "device_fault", "step": "gap", "fault": "misplaced", "dx": 0.007, "dy": 0.0})
+    assert f.status_code == 201, f.text
+    assert client.put("/api/cell", json={"mode": "fast"}).status_code == 200
+    try:
+        tid = client.post("/api/tasks/hca/runs", json={"seed": 7}).json()["id"]
+        out = wait_task(client, tid, FINAL | {"awaiting_operator"})
+        assert out["status"] == "awaiting_operator" and out["current_step"] == "gap", out
+        dev = DeviceConfig(**{k: (tuple(v) if k == "misplaced" else v) for k, v in out["device"].items() if k != "faults"})
+        pin = hca.target_point("gap", dev.variant, dev)  # truth: the test plays the person who sees the pin
+
+        r = client.post(f"/api/task-runs/{tid}/correction", json={})
+        assert r.status_code == 422 and "from_tool" in r.text
+        r = client.post(f"/api/task-runs/{tid}/correction", json={"from_tool": True, "params": {"aim_dx": 0.001}})
+        assert r.status_code == 422 and "leave them out" in r.text
+
+        run = client.post("/api/skills/guidance/runs", json={"params": {}}).json()
+        wait_for(client, f"/api/runs/{run['id']}", {"running"}, timeout=30, poll=0.05)
+        quat = client.get("/api/state").json()["quat_tcp"]
+
+        def guide_to(p, tol=0.0008, timeout=30.0):
+            with connect(srv.ws_url + "/ws/guidance") as ws:
+                ws.send(json.dumps({"pose": {"position": list(map(float, p)), "wxyz": quat}}))
+                assert json.loads(ws.recv()).get("ok")
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                now = np.asarray(client.get("/api/state").json()["p_tcp"])
+                if np.linalg.norm(now - p) < tol:
+                    return now
+                time.sleep(0.05)
+            raise AssertionError(f"the guided tool did not reach {p} (at {now})")
+
+        here = np.asarray(client.get("/api/state").json()["p_tcp"])
+        guide_to(here + [0.0, 0.0, 0.03])  # up, clear of the housing
+        r = client.post(f"/api/task-runs/{tid}/correction", json={"from_tool": True})
+        assert r.status_code == 422 and "within ±10 mm of its height" in r.json()["message"], r.text
+        assert client.get(f"/api/runs/{run['id']}").json()["status"] == "running"  # still guiding
+        guide_to(pin + [0.0, 0.0, 0.03])
+        at = guide_to(pin + [0.0, 0.0, 0.003])  # just above the pin's top, in the gap
+        r = client.post(f"/api/task-runs/{tid}/correction", json={"from_tool": True, "operator": "guide-test"})
+        assert r.status_code == 200, r.text
+        assert client.get(f"/api/runs/{run['id']}").json()["status"] == "succeeded"  # the guidance ended
+        out = wait_task(client, tid, FINAL)
+        assert out["status"] == "succeeded", out
+        gap = out["steps"][0]
+        assert [a["resolution"] for a in gap["attempts"]] == [None, "operator"]
+        aim = gap["attempts"][1]["params"]
+        nominal = hca.target_point("gap", dev.variant)
+        assert aim["aim_dx"] == pytest.approx(at[0] - nominal[0], abs=5e-4) and aim["aim_dx"] > 0.005
+        stored = srv.service.tasks.kb.corrections("gap", "gap_missed")
+        assert stored[-1].operator == "guide-test" and stored[-1].variant == dev.variant
+        assert stored[-1].params["aim_dx"] == pytest.approx(aim["aim_dx"])
     finally:
         client.put("/api/cell", json={"mode": "realtime"})
         client.delete(f"/api/faults/{f.json()['id']}")

@@ -1,7 +1,8 @@
 // The task card (issue 22): start a disassembly task run (the HCA: variant, seed), follow it as a
 // strip of its steps (the current one highlighted; each with its tool, attempts, the contexts of
 // its exceptions and how they were resolved), abort it, and answer a step the cell hands over
-// with a correction of the step skill's parameters. Task runs come from /ws/events
+// with a correction of the step skill's parameters, or by guiding the tool onto the step's target
+// by hand ("Guide by hand" starts a guidance run; "Use the tool's place" aims the step there). Task runs come from /ws/events
 // ({"type": "task_run"}); while that socket is down the shown run is polled once a second. The
 // device itself is in the 3D view (the hca scene).
 
@@ -31,6 +32,9 @@ const CARD = `
       <input id="task-correct-params" type="text" size="32" placeholder="f_d=20 or aim_dx=0.004, aim_dy=0 or t_hold=6"
         title="the step skill's parameters, name=value, comma-separated (SI units: m, N, s)"></label>
     <button id="task-correct-btn" type="button">Resume with it</button>
+    <span class="hint">or show it:</span>
+    <button id="task-guide-btn" type="button" title="a guidance run: drag the gizmo in the 3D view to put the tool on the step's target">Guide by hand</button>
+    <button id="task-from-tool-btn" type="button" title="the step aims where the tool is now (its offset from the target's nominal place); the guidance run ends">Use the tool's place</button>
   </form>
   <p id="task-msg" class="msg" role="status" aria-live="polite"></p>`;
 
@@ -107,6 +111,23 @@ async function correct() {
   } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
 }
 
+async function guide() {
+  try {
+    const run = await api("POST", "/api/skills/guidance/runs", { params: {} });
+    say($("task-msg"), `guidance run ${run.id}: drag the gizmo to put the tool on the ${ctx.run.current_step} step's target, then "Use the tool's place"`);
+  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+}
+
+async function fromTool() {
+  if (!ctx.run) return;
+  try {
+    const text = $("task-correct-params").value.trim();
+    const params = text ? parseParams(text) : {};
+    show(await api("POST", `/api/task-runs/${ctx.run.id}/correction`, { params, from_tool: true }));
+    say($("task-msg"), "the step runs again, aimed where you put the tool");
+  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+}
+
 function follow() {
   onEvents((m) => {
     if (m.type === "task_run" && m.task_run && (!ctx.run || m.task_run.id >= ctx.run.id)) show(m.task_run);
@@ -135,6 +156,8 @@ export async function initTasks() {
   $("task-run").onclick = start;
   $("task-abort").onclick = abort;
   $("task-correct-btn").onclick = correct;
+  $("task-guide-btn").onclick = guide;
+  $("task-from-tool-btn").onclick = fromTool;
   const last = await api("GET", "/api/task-runs?limit=1");
   if (last.items.length) show(last.items[0]);
   follow();

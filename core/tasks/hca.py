@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
@@ -75,6 +76,10 @@ STEP_DEFAULTS = {"pin": {"h_above": 0.003}}
 #: with A.2 Table I's constant energy; an attempt that empties it fails with ``tanks_empty``
 STEP_TANK_E0 = CONSTANT_E0
 MAX_ATTEMPTS = 4  # per step in the full loop: the first, a strategy's, the operator's, one more
+#: a pin push that slipped (on the pin's edge: its centre 3.5–5 mm off the aim, the Ø4 mm pusher
+#: on the Ø6 mm pin) is probed on a ring of this radius (m) around the aim, in this many directions
+SLIP_PROBE_R = 0.0025
+SLIP_PROBE_N = 6
 RETRY_ATTEMPTS = 3  # the baseline: the first and two retries
 
 
@@ -94,11 +99,23 @@ def base_params(step: str, variant: str, overrides: dict | None = None) -> dict:
     return p
 
 
+#: the point on the device each step's tool is aimed at (its TCP goes there): models.devices.hca
+TARGET_POSE = {"gap": pin_pose, "pin": pin_pose, "lever": lever_pose, "battery": battery_pose}
+#: what that point is, in words (for the operator)
+TARGET_WORDS = {"gap": "the latch pin in its gap", "pin": "the latch pin in its gap", "lever": "the lid's tail",
+                "battery": "the battery's top"}
+
+
+def target_point(step: str, variant: str, device: DeviceConfig | None = None) -> np.ndarray:
+    """Base-frame position (m) of ``step``'s target: nominal for ``variant`` (``device`` None), or
+    where ``device`` truly puts it. The step skill's ``aim_dx``/``aim_dy`` shift from the nominal."""
+    return TARGET_POSE[step_of(step).name](variant, device)[0]
+
+
 def target_offset(step: str, device: DeviceConfig) -> tuple[float, float]:
     """Where ``step``'s target on ``device`` sits off its nominal place, base x and y, m (truth:
     for the simulated operator's eye and for judging)."""
-    pose = {"gap": pin_pose, "pin": pin_pose, "lever": lever_pose, "battery": battery_pose}[step_of(step).name]
-    d = pose(device.variant, device)[0] - pose(device.variant)[0]
+    d = target_point(step, device.variant, device) - target_point(step, device.variant)
     return (float(d[0]), float(d[1]))
 
 
@@ -337,6 +354,8 @@ class StepLoop:
         if self.kb is not None and ctx not in self.tried_strategy:
             if ctx in ("gap_missed", "pin_missed") and not self.probes:
                 self.probes = self.kb.probe_aims(self.step.name, ctx)
+            elif ctx == "pin_slipped" and not self.probes:  # pushed on the pin's edge: it is near, off-centre
+                self.probes = local_ring(a.params, SLIP_PROBE_R, SLIP_PROBE_N)
             s = None if self.probes else self.kb.strategy_for(self.step.name, ctx, self.variant)
             if self.probes or s is not None:
                 if self.probes:
@@ -359,6 +378,12 @@ class StepLoop:
         self._op_who = ans.operator or getattr(self.op, "name", "")
         self.probes = []
         return ({**self.params, **ans.params}, "operator", ans.time_s)
+
+
+def local_ring(params: dict, radius: float, n: int) -> list[tuple[float, float]]:
+    """``n`` aims (m, base) on a ring of ``radius`` around ``params``' aim."""
+    x0, y0 = params.get("aim_dx", 0.0), params.get("aim_dy", 0.0)
+    return [(x0 + radius * math.cos(2 * math.pi * k / n), y0 + radius * math.sin(2 * math.pi * k / n)) for k in range(n)]
 
 
 class StepLeaf(py_trees.behaviour.Behaviour):

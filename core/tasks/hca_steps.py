@@ -13,10 +13,17 @@ skills' impedance, then the task primitive), aimed at the *nominal* device pose 
 base): the handle a strategy or an operator's correction turns. Each judges its post-condition
 on what the robot senses (tool kinematics and the wrist F/T), never the device's true state:
 
-    hca_gap      the contact height matches the pin's top within ``tol`` (higher: on the rim,
-                 ``gap_missed``; lower: on the gap floor beside the pin, ``pin_missed``)
-    hca_pin      the tool went ``min_travel`` deeper while still pushing (``pin_stuck`` if not
-                 within ``t_push``; ``pin_slipped`` if it plunged past the pin's travel)
+    hca_gap      where the seated tool rests matches the pin's top within ``tol`` (higher: on
+                 the rim, ``gap_missed``; lower: on the gap floor beside the pin, ``pin_missed``),
+                 or the top of a pin already pushed through (about its travel lower: a tool that
+                 slid off the rim into the gap can push it; the pin step then finds it done)
+    hca_pin      the tool went ``min_travel`` deeper while still pushing, and then, lifted
+                 ``VERIFY_LIFT`` and lowered onto the pin again, touches it at least
+                 ``min_travel − VERIFY_TOL`` below where it first did: a push on the pin's edge
+                 moves the tool that far while the pin, tilted or slid past, stays higher
+                 (``pin_slipped``); ``pin_stuck`` if the push does not get there within
+                 ``t_push``; ``pin_slipped`` as well if it plunged past the pin's travel. A pin
+                 the tool first meets already about its travel down is done.
     hca_lever    the lid angle from the tip's descent (levering's table, the variant's geometry)
                  passes ``open_angle`` (``latch_stuck`` if not within ``t_lever``; ``slipped_off``
                  if the tip lost the tail)
@@ -43,6 +50,17 @@ from models.devices.hca import VARIANTS, battery_pose, lever_pose, pin_pose
 
 Variant = Literal["A", "B"]
 _G = 9.81
+#: m below / above the pin's travel where a touched pin counts as already pushed through (the
+#: gap's floor is 10 mm below the pin's top; measured: a pushed B pin rests 4.7–5.3 mm down)
+PUSHED_BAND = (0.001, 0.002)
+#: the pin step's check by touch: lift (m) and its time (s), the guarded move's time limit (s), and
+#: how much shallower than min_travel (m) the pin may be felt. Measured (headless, variant B,
+#: 2026-12-24): a push 3.9 mm off the pin's centre, on its edge, went 3.25–3.68 mm down while the
+#: pin moved 2.0–2.3 mm and stayed latched; centred pushes moved it 3.5–4.1 mm
+VERIFY_LIFT = 0.0015
+VERIFY_LIFT_S = 0.2
+VERIFY_TOUCH_S = 1.0
+VERIFY_TOL = 0.0005
 
 
 class StepParams(BaseModel):
@@ -134,10 +152,13 @@ class Seat(Leaf):
         c.f_d = p.f_d
         if c.t - c.t_contact < p.t_seat:
             return RUNNING
-        r = c.residual()
+        r = c.resting_residual()  # where the tool rests now: it may have slid off the rim since the touch
+        travel = VARIANTS[p.variant].pin_travel
         if r < -p.tol:
             return c.fail("gap_missed")
-        if r > p.tol:
+        if travel - PUSHED_BAND[0] <= r <= travel + PUSHED_BAND[1]:  # on the pin, already pushed through
+            c.pin_pushed = True
+        elif r > p.tol:
             return c.fail("pin_missed")
         c.seated = True
         return SUCCESS
@@ -148,18 +169,25 @@ class GapSkill(_Step):
 
     def __init__(self, params: GapParams, record: bool = False):
         self.seated = False
+        self.pin_pushed = False
         super().__init__(params, _aimed(pin_pose(params.variant), params), Seat(self), "hca_gap", record=record)
 
     def residual(self) -> float:
-        """Contact depth past the expected pin top along the tool axis, m (sensed; > 0 deeper)."""
+        """First contact's depth past the expected pin top along the tool axis, m (sensed; > 0 deeper)."""
         return float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else math.nan
+
+    def resting_residual(self) -> float:
+        """The seated tool's depth past the expected pin top along the tool axis now, m (sensed)."""
+        return self.depth() if self.t_contact is not None else math.nan
 
     def readout(self) -> float:
         return 1.0 if self.seated else 0.0
 
     def result(self) -> dict:
         r = super().result()
-        r["contact_residual"] = self.residual()
+        r["contact_residual"] = self.resting_residual()
+        r["first_contact_residual"] = self.residual()
+        r["pin_found_pushed"] = self.pin_pushed
         return r
 
 
@@ -167,20 +195,50 @@ class GapSkill(_Step):
 
 
 class Push(Leaf):
+    """Push the pin ``min_travel``, then check by touch that it went: lift ``VERIFY_LIFT``, lower
+    the tool at ``v_contact`` on the skills' impedance until it feels ``f_contact``, and compare
+    that depth with the push's."""
+
     def __init__(self, ctx):
         super().__init__("Push")
         self.ctx = ctx
+        self.stage = "push"
+        self.t_stage = 0.0
+        self.p_from = None
 
     def update(self) -> Status:
         c, p = self.ctx, self.ctx.params
-        c.f_d = p.f_d
+        travel = VARIANTS[p.variant].pin_travel
+        if self.stage == "push":
+            first = c.first_residual()
+            if travel - PUSHED_BAND[0] <= first <= travel + PUSHED_BAND[1]:  # met the pin already down
+                c.found_pushed = True
+                return SUCCESS
+            c.f_d = p.f_d
+            d = c.descent()
+            if d > travel + 0.003:
+                return c.fail("pin_slipped")
+            if d >= p.min_travel and c.f_meas > 0.5 * p.f_contact:
+                c.pushed = d
+                c.release()  # hold on the impedance, then lift off the pin
+                c.p_d = c.obs.dyn.p_tcp - VERIFY_LIFT * c.axis_in
+                self.stage, self.t_stage = "lift", c.t
+                return RUNNING
+            if c.t - c.t_contact > p.t_push:
+                return c.fail("pin_stuck")
+            return RUNNING
+        if self.stage == "lift":
+            if c.t - self.t_stage >= VERIFY_LIFT_S:
+                self.stage, self.t_stage, self.p_from = "touch", c.t, c.p_d.copy()
+            return RUNNING
+        # touch: a guarded move down the tool axis until the pin is felt again
+        c.p_d = self.p_from + p.v_contact * (c.t - self.t_stage) * c.axis_in
         d = c.descent()
-        if d > VARIANTS[p.variant].pin_travel + 0.003:
+        if c.f_meas > p.f_contact:
+            c.touched = d
+            return SUCCESS if d >= p.min_travel - VERIFY_TOL else c.fail("pin_slipped")
+        if d > travel + 0.003 or c.t - self.t_stage > VERIFY_TOUCH_S:  # nothing under the tool
             return c.fail("pin_slipped")
-        if d >= p.min_travel and c.f_meas > 0.5 * p.f_contact:
-            return SUCCESS
-        if c.t - c.t_contact > p.t_push:
-            return c.fail("pin_stuck")
         return RUNNING
 
 
@@ -188,15 +246,27 @@ class PinSkill(_Step):
     phase_words = ("approach", "contact", "push")
 
     def __init__(self, params: PinParams, record: bool = False):
+        self.found_pushed = False
+        self.pushed = math.nan  # m, the push's descent when it reached min_travel
+        self.touched = math.nan  # m, the check's depth: where the pin was felt again
         super().__init__(params, _aimed(pin_pose(params.variant), params), Push(self), "hca_pin", record=record)
 
+    def first_residual(self) -> float:
+        """First contact's depth past the expected pin top along the tool axis, m (sensed)."""
+        return float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else math.nan
+
     def readout(self) -> float:
-        return min(max(self.descent() / self.params.min_travel, 0.0), 1.0)
+        if self.found_pushed:
+            return 1.0
+        d = self.touched if math.isfinite(self.touched) else self.descent()
+        return min(max(d / self.params.min_travel, 0.0), 1.0)
 
     def result(self) -> dict:
         r = super().result()
-        r["pin_travel_sensed"] = self.descent()
-        r["contact_residual"] = float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else None
+        r["pin_travel_sensed"] = self.touched if math.isfinite(self.touched) else self.descent()
+        r["push_descent"] = self.pushed
+        r["pin_found_pushed"] = self.found_pushed
+        r["contact_residual"] = self.first_residual() if self.t_contact is not None else None
         return r
 
 

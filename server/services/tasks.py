@@ -41,6 +41,12 @@ log = logging.getLogger("reconcell.server")
 POLL_S = 0.02  # s between the worker's looks at the step's run
 TASKS = {"hca": "take the battery out of a heat-cost allocator (D3.3 §2): gap, pin, lever, battery"}
 TERMINAL = ("succeeded", "failed", "aborted")
+#: a guided demonstration (CorrectionIn.from_tool): the tool within this of the step target's
+#: height, m (on the pin, the tail or the battery, not hovering above), and the aim's bounds (the
+#: step skills' aim_dx/aim_dy fields, core.tasks.hca_steps.StepParams), m
+GUIDED_HEIGHT_M = 0.010
+AIM_MAX_M = 0.015
+GUIDANCE_END_S = 3.0  # s the guidance run gets to end after "done"
 #: the scene key a tool's steps run in (their skills' scene, so a step's run does not reset it)
 SCENE_OF_TOOL = {"pusher": "hca", "lever": "hca_lever", "suction": "hca_battery"}
 
@@ -258,13 +264,51 @@ class TaskService:
             raise conflict(f"task run {task_run_id} is {row.status}; a correction is taken only while it awaits the "
                            "operator", status=row.status)
         skill = hca.step_of(row.current_step).skill
-        _check_step(skill, {**hca.base_params(row.current_step, row.variant), **body.params}, "params")
         if "variant" in body.params:
             raise ApiError(422, "params.variant: the variant is the run's own")
+        params = dict(body.params)
+        if body.from_tool:  # a guided demonstration: where the operator left the tool is the aim
+            params.update(self._tool_aim(row))
+        _check_step(skill, {**hca.base_params(row.current_step, row.variant), **params}, "params")
         with self._correction_ready:
-            self._correction = {"params": dict(body.params), "operator": body.operator, "t": time.monotonic()}
+            self._correction = {"params": params, "operator": body.operator, "t": time.monotonic(),
+                                "guided": body.from_tool}
             self._correction_ready.notify_all()
         return self.get(task_run_id)
+
+    def _tool_aim(self, row: TaskRunRow) -> dict:
+        """``aim_dx``, ``aim_dy`` (m) from a guided demonstration: the TCP's offset, base x and y,
+        from the waiting step's nominal target, where the operator guided the tool by hand (a
+        ``guidance`` run, ended here if it is still going). 409 while another run holds the cell;
+        422 when the tool is not at the target's height or further off it than an aim may be."""
+        occ = self.door.occupant
+        guided = occ is not None and "guidance" in occ.skill
+        if occ is not None and not guided:
+            raise conflict(f"run {occ.run_id} ({occ.skill}) is active; a guided correction reads the tool's place "
+                           "once the cell holds", active_run=occ.run_id)
+        aim = self._aim_at_tool(row)  # checked while the operator still guides: a 422 leaves them guiding
+        if guided:  # "use the tool's place" ends the guidance; the robot holds where it was left
+            self.door.submit(self.door.commands.ProgramInput(payload={"done": True}), "the end of the guidance")
+            if not self.door.wait_vacated(occ.run_id, GUIDANCE_END_S):
+                raise conflict(f"guidance run {occ.run_id} did not end within {GUIDANCE_END_S:g} s; abort it and "
+                               "try again", active_run=occ.run_id)
+            aim = self._aim_at_tool(row)
+        return aim
+
+    def _aim_at_tool(self, row: TaskRunRow) -> dict:
+        step = row.current_step
+        self.door.invalidate_snapshot()
+        p_tcp = np.asarray(self.door.snapshot()["p_tcp"], float)
+        d = p_tcp - hca.target_point(step, row.variant)
+        where = f"the tool is {d[0] * 1e3:+.1f}, {d[1] * 1e3:+.1f}, {d[2] * 1e3:+.1f} mm (base x, y, z) off " \
+                f"{hca.TARGET_WORDS[step]}'s nominal place"
+        if abs(d[2]) > GUIDED_HEIGHT_M:
+            raise ApiError(422, f"from_tool: {where}; guide it onto {hca.TARGET_WORDS[step]} (within "
+                           f"±{GUIDED_HEIGHT_M * 1e3:g} mm of its height) and send the correction again")
+        if max(abs(d[0]), abs(d[1])) > AIM_MAX_M:
+            raise ApiError(422, f"from_tool: {where}; a correction aims at most ±{AIM_MAX_M * 1e3:g} mm off it in "
+                           "x and y: is the tool on the right device?")
+        return {"aim_dx": float(d[0]), "aim_dy": float(d[1])}
 
     # ---- the worker ---------------------------------------------------------------------------
     def _abort_requested(self) -> bool:
