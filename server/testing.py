@@ -4,12 +4,15 @@ without depending on a real skill."""
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
 
 import httpx
+import numpy as np
 import uvicorn
+from websockets.sync.client import connect
 
 from server.app import create_app
 from server.services import skill_registry
@@ -109,3 +112,20 @@ def wait_until(pred, timeout: float = 10.0, poll: float = 0.05) -> None:
     while not pred():
         assert time.monotonic() < deadline, f"timed out after {timeout} s"
         time.sleep(poll)
+
+
+def guide_to(client: httpx.Client, ws_url: str, p, quat, tol: float = 0.0008, timeout: float = 30.0) -> np.ndarray:
+    """As an operator's gizmo would: send the guidance run one target pose (``p`` base m, ``quat``
+    wxyz) over /ws/guidance and wait until the TCP is within ``tol`` of it; returns the TCP (m)."""
+    p = np.asarray(p, float)
+    with connect(ws_url + "/ws/guidance") as ws:
+        ws.send(json.dumps({"pose": {"position": p.tolist(), "wxyz": list(quat)}}))
+        assert json.loads(ws.recv()).get("ok")
+    deadline = time.monotonic() + timeout
+    while True:
+        now = np.asarray(client.get("/api/state").json()["p_tcp"], float)
+        if np.linalg.norm(now - p) < tol:
+            return now
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the guided tool did not reach {p.tolist()} m within {timeout:g} s (at {now.tolist()})")
+        time.sleep(0.05)

@@ -16,7 +16,7 @@ import pytest
 from websockets.sync.client import connect
 
 from server.settings import Settings
-from server.testing import LiveServer, wait_for
+from server.testing import LiveServer, guide_to, wait_for
 
 FINAL = {"succeeded", "failed", "aborted"}
 
@@ -160,25 +160,13 @@ def test_a_missed_gap_is_shown_by_hand_and_the_task_resumes_aimed_there(srv, cli
         wait_for(client, f"/api/runs/{run['id']}", {"running"}, timeout=30, poll=0.05)
         quat = client.get("/api/state").json()["quat_tcp"]
 
-        def guide_to(p, tol=0.0008, timeout=30.0):
-            with connect(srv.ws_url + "/ws/guidance") as ws:
-                ws.send(json.dumps({"pose": {"position": list(map(float, p)), "wxyz": quat}}))
-                assert json.loads(ws.recv()).get("ok")
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                now = np.asarray(client.get("/api/state").json()["p_tcp"])
-                if np.linalg.norm(now - p) < tol:
-                    return now
-                time.sleep(0.05)
-            raise AssertionError(f"the guided tool did not reach {p} (at {now})")
-
         here = np.asarray(client.get("/api/state").json()["p_tcp"])
-        guide_to(here + [0.0, 0.0, 0.03])  # up, clear of the housing
+        guide_to(client, srv.ws_url, here + [0.0, 0.0, 0.03], quat)  # up, clear of the housing
         r = client.post(f"/api/task-runs/{tid}/correction", json={"from_tool": True})
         assert r.status_code == 422 and "within ±10 mm of its height" in r.json()["message"], r.text
         assert client.get(f"/api/runs/{run['id']}").json()["status"] == "running"  # still guiding
-        guide_to(pin + [0.0, 0.0, 0.03])
-        at = guide_to(pin + [0.0, 0.0, 0.003])  # just above the pin's top, in the gap
+        guide_to(client, srv.ws_url, pin + [0.0, 0.0, 0.03], quat)
+        at = guide_to(client, srv.ws_url, pin + [0.0, 0.0, 0.003], quat)  # just above the pin's top, in the gap
         r = client.post(f"/api/task-runs/{tid}/correction", json={"from_tool": True, "operator": "guide-test"})
         assert r.status_code == 200, r.text
         assert client.get(f"/api/runs/{run['id']}").json()["status"] == "succeeded"  # the guidance ended

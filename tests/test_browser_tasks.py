@@ -31,3 +31,44 @@ def test_task_card_runs_the_task_from_its_button_and_follows_the_steps(page, srv
             assert "HCA" in page.inner_text("#scene-label")  # the device is the scene's
         finally:
             c.put("/api/cell", json={"mode": "realtime"})
+
+
+def test_a_missed_gap_is_shown_by_hand_from_the_task_card(page, srv):
+    """The device 7 mm off in the vise: the gap step misses it and the card offers the guided
+    correction. "Guide by hand" starts a guidance run; the tool is guided over the pin (here over
+    /ws/guidance, as the 3D view's gizmo sends it; the test plays the person who sees the pin);
+    "Use the tool's place" ends the guidance and the step, aimed there, succeeds."""
+    from core.tasks import hca
+    from models.devices.hca import DeviceConfig
+    from server.testing import guide_to
+
+    open_dashboard(page, srv)
+    page.wait_for_function("document.querySelectorAll('#task-strip li').length === 4", timeout=20_000)
+    with httpx.Client(base_url=srv.url, timeout=30) as c:
+        f = c.post("/api/faults", json={"kind": "device_fault", "step": "gap", "fault": "misplaced", "dx": 0.007, "dy": 0.0})
+        assert f.status_code == 201, f.text
+        assert c.put("/api/cell", json={"mode": "fast"}).status_code == 200
+        try:
+            page.fill("#task-seed", "4")
+            page.click("#task-run")
+            wait_text(page, "#task-status", "awaiting_operator", timeout=120_000)
+            assert page.is_visible("#task-guide-btn") and page.is_visible("#task-from-tool-btn")
+            run = c.get("/api/task-runs?limit=1").json()["items"][0]
+            dev = DeviceConfig(**{k: (tuple(v) if k == "misplaced" else v) for k, v in run["device"].items() if k != "faults"})
+            pin = hca.target_point("gap", dev.variant, dev)
+            page.click("#task-guide-btn")
+            wait_text(page, "#task-msg", "guidance run")
+            quat = c.get("/api/state").json()["quat_tcp"]
+            here = c.get("/api/state").json()["p_tcp"]
+            guide_to(c, srv.ws_url, [here[0], here[1], here[2] + 0.03], quat)
+            guide_to(c, srv.ws_url, pin + [0.0, 0.0, 0.03], quat)
+            guide_to(c, srv.ws_url, pin + [0.0, 0.0, 0.003], quat)
+            page.click("#task-from-tool-btn")
+            wait_text(page, "#task-msg", "aimed where you put the tool")
+            wait_text(page, "#task-status", "succeeded", timeout=240_000)
+            gap = c.get(f"/api/task-runs/{run['id']}").json()["steps"][0]
+            assert gap["resolution"] == "operator" and gap["attempts"][-1]["params"]["aim_dx"] > 0.005
+            assert "resolved by operator" in page.inner_text("#task-strip li[data-step='gap']")
+        finally:
+            c.put("/api/cell", json={"mode": "realtime"})
+            c.delete(f"/api/faults/{f.json()['id']}")

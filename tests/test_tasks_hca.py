@@ -250,3 +250,71 @@ def test_an_operator_never_pushes_a_lever_past_what_the_lid_takes():
     for _ in range(5):  # a lid that never opens: each answer harder than the last, up to the cap
         f = op.answer("lever", "latch_stuck", {"f_d": f}, (0.0, 0.0)).params["f_d"]
     assert f == PUSH_CAP["lever"] < DAMAGE_FORCE["lid"]
+
+
+#: two devices of the disassembly-hca sequence (seed 22, #30 and #35) where the sensed checks
+#: once let a latched pin through: yawed in the vise, the pin sits 4.3 / 3.9 mm off its nominal place
+EDGE_DEVICE = DeviceConfig("B", dx=0.0006876566013213491, dy=-0.0017114638260872926, yaw=-0.034484615940720026,
+                           latch_scale=1.2542423422834381)
+RIM_DEVICE = DeviceConfig("B", dx=-0.0011840957630382483, dy=0.0008952286082890269, yaw=0.03907698818079952,
+                          latch_scale=0.7227115509153594)
+
+
+def _gap_then_pin(dev, aim, seed=1):
+    ex = hca.HeadlessExecutor(dev, seed=seed)
+    ex.mount("pusher")
+    g = ex.begin("hca_gap", hca.base_params("gap", dev.variant, {"aim_dx": aim[0], "aim_dy": aim[1]}))
+    p = ex.begin("hca_pin", hca.base_params("pin", dev.variant, {"aim_dx": aim[0], "aim_dy": aim[1]})) \
+        if g["outcome"] == "succeeded" else None
+    return g, p, ex.truth()
+
+
+def test_a_pin_push_counts_only_when_a_touch_finds_the_pin_down():
+    """Pushing the Ø6 mm pin with the Ø4 mm pusher on its edge (3.9 mm off its centre) took the
+    tool 3.3–3.7 mm down while the pin stayed latched at 2.0–2.3 mm: the skill reported success
+    and the lever then met a locked lid. With the check by touch, a pin step that succeeds has
+    released the pin (truth, for judging), and the centred push still succeeds."""
+    centre = hca.target_offset("pin", EDGE_DEVICE)
+    g, p, truth = _gap_then_pin(EDGE_DEVICE, centre)
+    assert p is not None and p["outcome"] == "succeeded" and truth["pin_released"] == 1.0, (g, p)
+    assert p["pin_travel_sensed"] >= 0.0032 - 0.0005 and p["push_descent"] >= 0.0032
+    edge = (-0.0032, -0.0032)  # the probe that seated on the pin's edge in disassembly-hca #30
+    g, p, truth = _gap_then_pin(EDGE_DEVICE, edge)
+    assert g["outcome"] == "succeeded", g
+    assert p["outcome"] == "failed" and p["failure_reason"] == "pin_slipped" or truth["pin_released"] == 1.0, (p, truth)
+
+
+def test_a_tool_that_slides_off_the_rim_and_pushes_the_pin_finds_it_done():
+    """At the nominal aim the pusher first touches the gap's rim, then slides into the gap and,
+    force-controlled, pushes the pin through. The gap step judges where the tool rests (on a pin
+    about its travel down: found pushed), and the pin step that follows takes it as done."""
+    g, p, truth = _gap_then_pin(RIM_DEVICE, (0.0, 0.0), seed=3)
+    assert g["outcome"] == "succeeded" and g["pin_found_pushed"], g
+    assert g["first_contact_residual"] < -0.004 < 0.003 < g["contact_residual"]  # touched the rim, rests low
+    assert p["outcome"] == "succeeded" and p["pin_found_pushed"] and truth["pin_released"] == 1.0, p
+
+
+def test_a_slipped_push_is_probed_around_its_aim():
+    kb = TaskKnowledge()
+    slipped = {"n": 0}
+
+    centre = (hca.SLIP_PROBE_R * math.cos(math.pi / 3), hca.SLIP_PROBE_R * math.sin(math.pi / 3))
+
+    def ok(step, p):  # the pin's centre is 2.5 mm off where the gap step seated, at 60°
+        if step != "pin":
+            return True
+        return math.hypot(p.get("aim_dx", 0.0) - centre[0], p.get("aim_dy", 0.0) - centre[1]) < 1e-9
+
+    class Slips(Scripted):
+        def begin(self, skill, params):
+            r = super().begin(skill, params)
+            if skill == "hca_pin" and r["outcome"] == "failed":
+                slipped["n"] += 1
+                r["failure_reason"] = "pin_slipped"
+            return r
+
+    status, loops = _run(Slips(ok), kb, None)
+    pin = loops[1].record
+    assert status == "SUCCESS" and pin.interventions == 0
+    assert [a.resolution for a in pin.attempts] == [None, "strategy", "strategy"]  # the ring's 2nd direction
+    assert [a.context for a in pin.attempts[:-1]] == ["pin_slipped", "pin_slipped"]
