@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect
 
+from core.tasks import hca
+from models.devices.hca import DeviceConfig
 from server.settings import Settings
 from server.testing import LiveServer, guide_to, wait_for
 
@@ -138,9 +140,6 @@ def test_a_missed_gap_is_shown_by_hand_and_the_task_resumes_aimed_there(srv, cli
     (here: the test plays the person and puts the tool where the pin truly is) and answers "use
     the tool's place": the step aims at the tool's offset from the pin's nominal place, succeeds,
     the task goes on, and the aim is stored as the gap's correction."""
-    from core.tasks import hca
-    from models.devices.hca import DeviceConfig
-
     f = client.post("/api/faults", json={"kind": "device_fault", "step": "gap", "fault": "misplaced", "dx": 0.007, "dy": 0.0})
     assert f.status_code == 201, f.text
     assert client.put("/api/cell", json={"mode": "fast"}).status_code == 200

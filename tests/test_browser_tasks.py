@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import httpx
 
+from core.tasks import hca
+from models.devices.hca import DeviceConfig
+from server.testing import guide_to
+
 from browser_util import browser, open_dashboard, page, srv, wait_text  # noqa: F401  (fixtures)
 
 
@@ -38,10 +42,6 @@ def test_a_missed_gap_is_shown_by_hand_from_the_task_card(page, srv):
     correction. "Guide by hand" starts a guidance run; the tool is guided over the pin (here over
     /ws/guidance, as the 3D view's gizmo sends it; the test plays the person who sees the pin);
     "Use the tool's place" ends the guidance and the step, aimed there, succeeds."""
-    from core.tasks import hca
-    from models.devices.hca import DeviceConfig
-    from server.testing import guide_to
-
     open_dashboard(page, srv)
     page.wait_for_function("document.querySelectorAll('#task-strip li').length === 4", timeout=20_000)
     with httpx.Client(base_url=srv.url, timeout=30) as c:
