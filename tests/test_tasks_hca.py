@@ -140,6 +140,9 @@ def test_contexts_name_the_kind_of_failure():
     assert hca.context_of("pin", {"failure_reason": "force_limit", "phase_reached": "push"}) == "pin_stuck"
     assert hca.context_of("lever", {"failure_reason": "no_contact", "phase_reached": "contact"}) == "slipped_off"
     assert hca.context_of("battery", {"failure_reason": "timeout", "phase_reached": "pull"}) == "battery_stuck"
+    deep = {"failure_reason": "force_limit", "phase_reached": "push", "pin_travel_sensed": 0.0101}  # beside the pin
+    assert hca.context_of("pin", deep) == "pin_slipped"
+    assert hca.context_of("pin", {**deep, "pin_travel_sensed": 0.0013}) == "pin_stuck"
     with pytest.raises(KeyError, match="gap, pin, lever, battery"):
         hca.step_of("cut")
 

@@ -34,9 +34,10 @@ import numpy as np
 from core.experiments import REPORTS_DIR
 from core.experiments.report import git_commit, stats, wilson, write
 from core.json_safe import json_safe
+from core.tasks import context
 from core.tasks.hca import STEP_NAMES, STEP_TANK_E0, TOOL_CHANGE_S, run_device
 from core.tasks.knowledge import TaskKnowledge
-from core.tasks.operator import PROFILES, PersonOperator
+from core.tasks.operator import PROFILES, PUSH_CAP, PersonOperator
 from models.devices.hca import FAULTS, randomise
 
 NAME = "disassembly-hca"
@@ -68,10 +69,11 @@ def _arm(args) -> list[dict]:
     mode, n, log_path = args
     kb = TaskKnowledge() if mode == "loop" else None
     op = PersonOperator("expert", seed=SEED) if mode == "loop" else None
+    model = context.load() if mode == "loop" else None  # the per-step trees where they beat the rule
     rows = []
     with open(log_path, "w") as log:
         for i, dev in enumerate(devices(n)):
-            r = run_device(dev, kb, op, mode=mode, seed=SEED + i)
+            r = run_device(dev, kb, op, mode=mode, seed=SEED + i, context_model=model)
             r["index"] = i
             if mode == "retry" and not r["success"]:
                 r["manual_takeover"] = True
@@ -205,14 +207,21 @@ def report(arms: dict[str, list[dict]], out: Path, n: int, wall: float, workers:
                   f"{', '.join(f'{k} ×{res.count(k)}' for k in sorted(set(res))) or '–'} |")
     md += ["", "## What this rests on (stated)", "",
            "- The operator is core/tasks/operator.py's person-like stand-in (profile expert: lognormal reaction, "
-           "median 3 s; eye error σ 0.8 mm and tremor σ 0.2 mm when re-aiming; pushes 1.7–2.1× harder; holds a "
-           "stuck battery 5–8 s; 15–25 s of demonstration), not the `reconcell operator` client.",
+           "median 3 s; re-aims at the failed step's own target, the pin, the lid's tail or the battery, where the "
+           "device's placement and yaw put it, with eye error σ 0.8 mm and tremor σ 0.2 mm; pushes 1.7–2.1× harder "
+           f"than the push that failed, never above {PUSH_CAP['lever']:g} N on the lever and {PUSH_CAP['pin']:g} N "
+           "on the pin; holds a stuck battery 5–8 s; 15–25 s of demonstration), not the `reconcell operator` "
+           "client. Its corrections are stored with the device variant; a strategy is built from the same "
+           "variant's corrections when there are any.",
+           "- The pin step counts a push only when a touch afterwards finds the pin down (core/tasks/hca_steps.py: "
+           "a push on the pin's edge moves the tool, not the pin); past the pin's detent it pushes on at 4 N.",
            f"- The retry baseline's failed devices are counted as one intervention with {MANUAL_TAKEOVER_S:g} s of "
            "operator time each (a person finishes them by hand: assumed).",
            f"- Tool changes are not simulated: the scene is rebuilt with the next tool and {TOOL_CHANGE_S:g} s is added "
            "(core/tasks/hca.py); the lid with the PCB, once levered open, is taken off between scenes.",
-           "- Contexts are the step skills' own sensed failure reasons (core.tasks.hca.context_of), not a trained "
-           "model per step.",
+           "- Contexts: the per-step decision trees of core/tasks/context.py where their cross-validated accuracy "
+           "beats the rule's (the battery step), else the step skills' own sensed failure reasons "
+           "(core.tasks.hca.context_of).",
            f"- Every step attempt runs inside D3.3 §3's task-energy tank ({STEP_TANK_E0:g} J, A.2 Table I's constant "
            "energy; core.control.task_energy): the tank row says how close a step came to emptying it. The energy "
            "row is ∫|(τ−c−g)ᵀq̇|dt."]

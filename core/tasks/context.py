@@ -11,7 +11,10 @@ accuracy beside that of the rule :func:`core.tasks.hca.context_of` on the same a
 uses a step's tree only where it beats the rule (:func:`load`). Generated with
 ``python -m core.tasks.context 30`` (30 attempts per step, seed 7; 1720 s wall at load 10-14):
 CV accuracy tree / rule — gap 0.53 / 0.67, pin 0.90 / 0.97, lever 0.83 / 0.90, battery 1.00 / 0.77,
-so only the battery step's tree is used (core/tasks/data/hca_context_models.json).
+so only the battery step's tree is used (core/tasks/data/hca_context_models.json). The gap and pin
+rows were generated before those steps' sensed checks changed (the gap's ``contact_residual`` is
+now where the seated tool rests, the pin's ``pin_travel_sensed`` the touch's depth): their trees,
+not used, would need the data set generated again.
 """
 
 from __future__ import annotations

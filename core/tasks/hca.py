@@ -144,6 +144,9 @@ def context_of(step: str, result: dict) -> str:
     s = step_of(step)
     if reason in s.contexts:
         return reason
+    travel = VARIANTS[result["variant"]].pin_travel if result.get("variant") in VARIANTS else 0.004
+    if step == "pin" and (result.get("pin_travel_sensed") or 0.0) > travel + 0.002:
+        return "pin_slipped"  # stopped (a force limit) deeper than the pin goes: the tool went beside it
     phase = result.get("phase_reached")
     if reason == "no_contact" or phase in ("approach", "contact"):
         return {"gap": "gap_missed", "pin": "pin_slipped", "lever": "slipped_off", "battery": "battery_dropped"}[step]
@@ -358,17 +361,20 @@ class StepLoop:
                 self.probes = local_ring(a.params, SLIP_PROBE_R, SLIP_PROBE_N)
             s = None if self.probes else self.kb.strategy_for(self.step.name, ctx, self.variant)
             if self.probes or s is not None:
+                base = self.params
                 if self.probes:
                     dx, dy = self.probes.pop(0)
                     self.n_probes += 1
                     change = {"aim_dx": dx, "aim_dy": dy}
+                    if ctx == "pin_slipped":  # the push that slipped, moved: its force stays
+                        base = a.params
                     if not self.probes:
                         self.tried_strategy.add(ctx)
                 else:
                     change = {k: v for k, v in s.params.items() if k in self.params or k in ("f_d", "t_hold", "aim_dx", "aim_dy")}
                     self.tried_strategy.add(ctx)
                 self._strategy_ctx = ctx
-                return ({**self.params, **change}, "strategy", 0.0)
+                return ({**base, **change}, "strategy", 0.0)
         if self.op is None:
             return None
         # the person corrects what they saw fail: the last attempt's parameters (a push that was not

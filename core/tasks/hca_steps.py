@@ -61,6 +61,11 @@ VERIFY_LIFT = 0.0015
 VERIFY_LIFT_S = 0.2
 VERIFY_TOUCH_S = 1.0
 VERIFY_TOL = 0.0005
+VERIFY_LEAD = 0.002  # m the touch's target may lead the tool before it counts as blocked
+#: the push past the detent: below DETENT_DEPTH (m of the tool's descent; the detent gives at
+#: 1.3-1.6 mm, measured) the step's f_d, beyond it FOLLOW_FORCE (N; the free pin resists 1-2 N)
+DETENT_DEPTH = 0.0018
+FOLLOW_FORCE = 4.0
 
 
 class StepParams(BaseModel):
@@ -214,8 +219,11 @@ class Push(Leaf):
             if travel - PUSHED_BAND[0] <= first <= travel + PUSHED_BAND[1]:  # met the pin already down
                 c.found_pushed = True
                 return SUCCESS
-            c.f_d = p.f_d
             d = c.descent()
+            # past the detent the pin slides freely: push on with a light force, so a tool that
+            # slid off the pin's edge does not plunge into the gap (measured at 30.7 N: 10 mm
+            # down onto the gap's floor at 73 N, the housing loaded 42-128 N)
+            c.f_d = p.f_d if d < DETENT_DEPTH else min(p.f_d, FOLLOW_FORCE)
             if d > travel + 0.003:
                 return c.fail("pin_slipped")
             if d >= p.min_travel and c.f_meas > 0.5 * p.f_contact:
@@ -231,14 +239,22 @@ class Push(Leaf):
             if c.t - self.t_stage >= VERIFY_LIFT_S:
                 self.stage, self.t_stage, self.p_from = "touch", c.t, c.p_d.copy()
             return RUNNING
-        # touch: a guarded move down the tool axis until the pin is felt again
-        c.p_d = self.p_from + p.v_contact * (c.t - self.t_stage) * c.axis_in
+        # touch: a guarded move down the tool axis until the pin is felt again (or the tool is
+        # blocked: its target VERIFY_LEAD ahead of it)
         d = c.descent()
-        if c.f_meas > p.f_contact:
-            c.touched = d
-            return SUCCESS if d >= p.min_travel - VERIFY_TOL else c.fail("pin_slipped")
         if d > travel + 0.003 or c.t - self.t_stage > VERIFY_TOUCH_S:  # nothing under the tool
             return c.fail("pin_slipped")
+        lead = float((c.p_d - c.obs.dyn.p_tcp) @ c.axis_in)
+        if c.f_meas > p.f_contact or lead > VERIFY_LEAD:
+            f = c.obs.wrench_ext[:3]
+            z = c.obs.dyn.R_tcp[:, 2]
+            f_lat = float(np.linalg.norm(f - (f @ z) * z))
+            c.touched = d
+            # on the pin's top the tool feels it along its axis; wedged beside it, sideways
+            if c.f_meas <= p.f_contact or f_lat > c.f_meas or d < p.min_travel - VERIFY_TOL:
+                return c.fail("pin_slipped")
+            return SUCCESS
+        c.p_d = self.p_from + p.v_contact * (c.t - self.t_stage) * c.axis_in
         return RUNNING
 
 
