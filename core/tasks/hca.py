@@ -378,12 +378,12 @@ class StepLoop:
         if self.op is None:
             return None
         # the person corrects what they saw fail: the last attempt's parameters (a push that was not
-        # enough is pushed harder again)
+        # enough is pushed harder again; a re-aimed push keeps the force it had)
         ans = self.op.answer(self.step.name, ctx, a.params, self.ex.seen_offset(self.step.name))
         self._op_ctx, self._op_params = ctx, ans.params
         self._op_who = ans.operator or getattr(self.op, "name", "")
         self.probes = []
-        return ({**self.params, **ans.params}, "operator", ans.time_s)
+        return ({**a.params, **ans.params}, "operator", ans.time_s)
 
 
 def local_ring(params: dict, radius: float, n: int) -> list[tuple[float, float]]:
