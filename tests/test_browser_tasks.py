@@ -38,15 +38,26 @@ def test_task_card_runs_the_task_from_its_button_and_follows_the_steps(page, srv
 
 
 def test_a_missed_gap_is_shown_by_hand_from_the_task_card(page, srv):
-    """The device 7 mm off in the vise: the gap step misses it and the card offers the guided
+    """The device 7 mm off in the vise (injected from the card: bad input named, then 7 mm): the gap step misses it and the card offers the guided
     correction. "Guide by hand" starts a guidance run; the tool is guided over the pin (here over
     /ws/guidance, as the 3D view's gizmo sends it; the test plays the person who sees the pin);
     "Use the tool's place" ends the guidance and the step, aimed there, succeeds."""
     open_dashboard(page, srv)
     page.wait_for_function("document.querySelectorAll('#task-strip li').length === 4", timeout=20_000)
     with httpx.Client(base_url=srv.url, timeout=30) as c:
-        f = c.post("/api/faults", json={"kind": "device_fault", "step": "gap", "fault": "misplaced", "dx": 0.007, "dy": 0.0})
-        assert f.status_code == 201, f.text
+        page.click("#task-fault-btn")
+        wait_text(page, "#task-msg", "pick a device fault")
+        page.select_option("#task-fault", "misplaced")
+        page.fill("#task-fault-dx", "13")
+        page.click("#task-fault-btn")
+        wait_text(page, "#task-msg", "within ±12")
+        page.fill("#task-fault-dx", "7")
+        page.click("#task-fault-btn")
+        wait_text(page, "#task-msg", "injected")
+        wait_text(page, "#fault-list", "device fault misplaced (step gap), (7.0, 0.0) mm")
+        wait_text(page, "#scene-label", "misplaced")
+        f = c.get("/api/faults").json()["items"][0]
+        assert f["kind"] == "device_fault" and f["detail"]["step"] == "gap" and f["detail"]["dx"] == 0.007, f
         assert c.put("/api/cell", json={"mode": "fast"}).status_code == 200
         try:
             page.fill("#task-seed", "4")
@@ -71,4 +82,4 @@ def test_a_missed_gap_is_shown_by_hand_from_the_task_card(page, srv):
             assert "resolved by operator" in page.inner_text("#task-strip li[data-step='gap']")
         finally:
             c.put("/api/cell", json={"mode": "realtime"})
-            c.delete(f"/api/faults/{f.json()['id']}")
+            c.delete(f"/api/faults/{f['id']}")

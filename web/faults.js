@@ -52,9 +52,13 @@ export async function loadFaults() {
   $("fault-list").replaceChildren(...items.slice(0, 6).map(([x, live]) => {
     const li = document.createElement("li");
     const when = new Date(x.created_at).toLocaleTimeString([], { hour12: false });
+    const d = x.detail || {};
+    const mm = (v) => ((v || 0) * 1000).toFixed(1);
+    const what = x.kind === "device_fault" ? `device fault ${d.fault} (step ${d.step})` + (d.fault === "misplaced" ? `, (${mm(d.dx)}, ${mm(d.dy)}) mm` : "")
+      : x.kind === "tool_fault" ? `tool fault: a ${d.part || "nominal"} part held (${mm(d.dx)}, ${mm(d.dy)}) mm off`
+      : `${x.fixture} set to (${mm(x.dx)}, ${mm(x.dy)}) mm from nominal`;
     li.textContent = x.kind === "reset" ? `${when} reset to ${x.task} (all fixtures nominal)` :
-      `${when} ${x.fixture} set to (${(x.dx * 1000).toFixed(1)}, ${(x.dy * 1000).toFixed(1)}) mm from nominal` +
-      (live ? "" : x.undone_at ? " (undone)" : " (replaced)");
+      `${when} ${what}` + (live ? "" : x.undone_at ? " (undone)" : " (replaced)");
     if (live && st.canUndo) {
       const b = Object.assign(document.createElement("button"), { type: "button", className: "small undo", textContent: "undo" });
       b.dataset.fault = x.id;

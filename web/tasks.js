@@ -8,6 +8,8 @@
 
 import { api, ApiError } from "./api.js";
 import { onEvents } from "./events.js";
+import { loadFaults } from "./faults.js";
+import { parseNumber } from "./units.js";
 
 const $ = (id) => document.getElementById(id);
 function say(el, text, kind = "info") { el.textContent = text; el.className = `msg ${kind}`; }
@@ -25,6 +27,12 @@ const CARD = `
     <button id="task-abort" type="button" class="danger" disabled>Abort task</button>
   </div>
   <p id="task-desc" class="hint"></p>
+  <div class="skill-row">
+    <label>Device fault <select id="task-fault"><option value="">— pick one —</option></select></label>
+    <label>dx <input id="task-fault-dx" type="text" inputmode="decimal" value="7" size="5" title="misplaced: extra offset along base x, mm (within ±12)"> mm</label>
+    <label>dy <input id="task-fault-dy" type="text" inputmode="decimal" value="0" size="5" title="misplaced: extra offset along base y, mm (within ±12)"> mm</label>
+    <button id="task-fault-btn" type="button" title="the next task runs' devices carry it until it is undone in Fault injection">Inject</button>
+  </div>
   <ol id="task-strip" class="task-strip"></ol>
   <p id="task-status" class="hint"></p>
   <form id="task-correct" class="hidden" novalidate>
@@ -111,6 +119,28 @@ async function correct() {
   } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
 }
 
+/** A device fault for the next task runs (POST /api/faults, kind device_fault): the step it aims at
+ * comes from GET /api/tasks (each step's faults); dx, dy in mm for "misplaced". */
+async function injectFault() {
+  const fault = $("task-fault").value;
+  if (!fault) { say($("task-msg"), "pick a device fault first", "error"); return; }
+  const task = ctx.tasks.find((t) => t.name === $("task-name").value);
+  const step = task.steps.find((s) => s.faults.includes(fault));
+  const body = { kind: "device_fault", step: step.name, fault };
+  if (fault === "misplaced") {
+    for (const ax of ["dx", "dy"]) {
+      const r = parseNumber($(`task-fault-${ax}`).value);
+      if (r.error || r.empty || Math.abs(r.value) > 12) { say($("task-msg"), `${ax}: a number of mm within ±12`, "error"); return; }
+      body[ax] = r.value / 1000;
+    }
+  }
+  try {
+    await api("POST", "/api/faults", body);
+    say($("task-msg"), `device fault ${fault} (step ${step.name}) injected: the next task run's device has it`);
+    await loadFaults(); // the fault list and the scene label show it
+  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+}
+
 async function guide() {
   try {
     const run = await api("POST", "/api/skills/guidance/runs", { params: {} });
@@ -148,6 +178,7 @@ export async function initTasks() {
   const pick = () => {
     const t = ctx.tasks.find((x) => x.name === $("task-name").value);
     $("task-variant").replaceChildren(...t.variants.map((v) => new Option(`${v.name}: ${v.description}`, v.name)));
+    $("task-fault").replaceChildren(new Option("— pick one —", ""), ...t.steps.flatMap((st) => st.faults.map((f) => new Option(`${f} (step ${st.name})`, f))));
     $("task-desc").textContent = `${t.description}. Tools on the rack: ${t.rack.join(", ")}; a tool change costs ${t.tool_change_s} s.`;
     if (!ctx.run) show({ id: "–", task: t.name, status: "none", steps: [], current_step: null, device: {}, device_state: {}, cycle_time: 0, reason: null });
   };
@@ -157,6 +188,7 @@ export async function initTasks() {
   $("task-abort").onclick = abort;
   $("task-correct-btn").onclick = correct;
   $("task-guide-btn").onclick = guide;
+  $("task-fault-btn").onclick = injectFault;
   $("task-from-tool-btn").onclick = fromTool;
   const last = await api("GET", "/api/task-runs?limit=1");
   if (last.items.length) show(last.items[0]);
