@@ -11,10 +11,22 @@ the feature count L), the predictions (leaf means of the label vectors, unscaled
 Leaf means keep the hierarchy (every example of a class is one of its parent's), and the
 prediction is clipped so that a child is never more probable than its parent.
 
-Output (:class:`Context`): the label path (level 3: the median of its magnitude classes'
-distribution, the least expected error in mm), the confidence per level (probability of the chosen
-class), a continuous magnitude (the expected value over the magnitude classes below the chosen
-sign, mm → m) and a novelty flag: a feature outside the training support (the training range
+Level 3 (:class:`MagnitudeRegression`, issue 19): the trees' leaves hold the three repeats of a
+magnitude class at best, and a split between neighbouring magnitudes falls wherever one
+repeat's segmentation noise put it, so the ensemble's level-3 distribution is wide (measured:
+0.58 at level 3, 0.94 within ±1 mm, both modalities, sensed masks). The magnitudes are ordered,
+and the features that resolve them are few (reports/exception-context.md "repeat noise"): within
+each level-2 class, every feature gets a quadratic map to the magnitude in mm fitted on that
+class's training examples, with its leave-one-out residual σ; the :data:`MAG_TOP_K` maps of least
+σ each estimate the magnitude of an exception and the estimates are averaged with weights 1/σ²
+(the least-variance combination of independent estimates). Level 3 is the class of the rounded
+estimate, its confidence the probability of that class under N(estimate, σ_combined²), the
+continuous magnitude the estimate itself. Everything is fitted on the training examples only (in
+cross-validation: inside the fold). Where no map applies (no feature of the class in view), the
+ensemble's median class decides, as before.
+
+Output (:class:`Context`): the label path, the confidence per level (probability of the chosen
+class), a continuous magnitude (signed, m) and a novelty flag: a feature outside the training support (the training range
 widened by a quarter of it plus a per-kind floor) of the predicted level-1 class's training
 examples, a feature missing that training always had
 (e.g. the peg not in view), or a level-1/2 confidence below threshold.
@@ -36,12 +48,16 @@ from core.exceptions import labels as L
 from core.exceptions.features import (FEATURE_NAMES, FEATURE_VERSION, IMAGE_NAMES, IMAGE_PARTS, features,
                                      missing_parts)
 
-MODEL_VERSION = 1
+MODEL_VERSION = 2  # 2: level 3 by MagnitudeRegression
 W0 = 0.75
 N_TREES = 50
 CONF_MIN = (0.6, 0.5)  # level 1, level 2: below → novel
 SUPPORT_WIDEN = 0.25
 PRESENT_MIN = 0.9  # a part in view in this fraction of the training frames is expected in view
+MAG_TOP_K = 5  # maps (features) per level-2 class that estimate the magnitude
+MAG_DEGREE = 2  # polynomial degree of a feature's map to the magnitude
+MAG_MIN_ROWS = 8  # training examples of a class with the feature in view that a map needs
+MAG_SIGMA_MIN = 0.05  # mm: floor of a map's leave-one-out σ (no map is trusted to better than this)
 
 
 _IMAGE_IDX = np.array([FEATURE_NAMES.index(n) for n in IMAGE_NAMES])
@@ -87,6 +103,64 @@ class Context:
         return d
 
 
+class MagnitudeRegression:
+    """Level 3 from per-feature maps within each level-2 class (module docstring): ``maps[c]`` a
+    list of (feature column, mean, sd, polynomial coefficients on the standardised feature, LOO
+    σ in mm, standardised training range); features are columns of the matrix given to
+    :meth:`fit` and :meth:`predict`."""
+
+    def __init__(self, top_k: int = MAG_TOP_K, degree: int = MAG_DEGREE):
+        self.top_k, self.degree = top_k, degree
+        self.maps: dict[str, list[tuple]] = {}
+
+    def fit(self, X: np.ndarray, Y: np.ndarray) -> "MagnitudeRegression":
+        """X (n, F) features (NaN: missing), Y (n, L) label vectors."""
+        X, Y = np.asarray(X, float), np.asarray(Y)
+        self.maps = {}
+        for c2 in L.LEVEL2:
+            kids = [c for c in L.LEVEL3 if L.PARENT[c] == c2]
+            rows = np.flatnonzero(Y[:, [L.INDEX[c] for c in kids]].sum(axis=1) > 0)
+            if len(rows) < MAG_MIN_ROWS:
+                continue
+            mm = np.array([abs(L.signed_mm(kids[int(np.argmax(Y[i, [L.INDEX[c] for c in kids]]))])[1])
+                           for i in rows], float)
+            maps = [m for m in (self._fit_one(j, X[rows, j], mm) for j in range(X.shape[1])) if m is not None]
+            self.maps[c2] = sorted(maps, key=lambda m: m[4])[:self.top_k]
+        return self
+
+    def _fit_one(self, j: int, f: np.ndarray, mm: np.ndarray) -> tuple | None:
+        ok = np.isfinite(f)
+        if ok.sum() < MAG_MIN_ROWS:
+            return None
+        mu, sd = float(f[ok].mean()), float(f[ok].std())
+        if not sd > 0:
+            return None
+        z = (f[ok] - mu) / sd
+        A = np.vander(z, self.degree + 1, increasing=True)
+        pinv = np.linalg.pinv(A)
+        coef = pinv @ mm[ok]
+        lev = np.einsum("ij,ji->i", A, pinv)  # the hat matrix's diagonal
+        loo = (mm[ok] - A @ coef) / np.maximum(1.0 - lev, 1e-3)  # leave-one-out residuals, mm
+        sigma = max(float(np.sqrt(np.mean(loo ** 2))), MAG_SIGMA_MIN)
+        return (j, mu, sd, coef, sigma, float(z.min()), float(z.max()))
+
+    def predict(self, x: np.ndarray, c2: str) -> tuple[float, float] | None:
+        """(|magnitude| mm, its σ mm) of one feature vector under level-2 class ``c2``; None when
+        no map of the class has its feature."""
+        est, w = [], []
+        for j, mu, sd, coef, sigma, zlo, zhi in self.maps.get(c2, []):
+            if not np.isfinite(x[j]):
+                continue
+            z = min(max((x[j] - mu) / sd, zlo), zhi)  # no extrapolation beyond the training range
+            e = float(np.polyval(coef[::-1], z))
+            est.append(min(max(e, 0.5), L.MAGNITUDES_MM[-1] + 0.5))
+            w.append(1.0 / sigma ** 2)
+        if not est:
+            return None
+        w = np.array(w)
+        return float(np.dot(w, est) / w.sum()), float(1.0 / math.sqrt(w.sum()))
+
+
 class PCTEnsemble:
     def __init__(self, n_trees: int = N_TREES, w0: float = W0, seed: int = 0, feature_mask=None):
         self.n_trees, self.w0, self.seed = n_trees, w0, seed
@@ -103,6 +177,8 @@ class PCTEnsemble:
         #: the F/T-only ensemble the model falls back to when image features are missing (a part
         #: out of view, no frame, another camera's frame); None: NaN features go down the trees
         self.fallback: PCTEnsemble | None = None
+        #: level 3 (:class:`MagnitudeRegression`, on the ``feature_idx`` columns); None: the median
+        self.magnitude: MagnitudeRegression | None = None
 
     @property
     def max_features(self) -> int:
@@ -121,6 +197,7 @@ class PCTEnsemble:
                                       random_state=int(rng.integers(2**31)))
             self.trees.append(t.fit(X[idx], Ys[idx]))
         self.means = means
+        self.magnitude = MagnitudeRegression().fit(X, Y)
         with warnings.catch_warnings():  # a feature missing in every example: no support to test
             warnings.simplefilter("ignore", RuntimeWarning)
             lo, hi = np.nanmin(X, axis=0), np.nanmax(X, axis=0)
@@ -179,6 +256,15 @@ class PCTEnsemble:
             if p3.sum() > 0:
                 mm = np.array([L.signed_mm(c)[1] for c in kids3])  # signed, mm
                 mag = float((p3 * mm).sum() / p3.sum()) * 1e-3
+            reg = None
+            if self.magnitude is not None and x is not None:
+                reg = self.magnitude.predict(np.asarray(x, float)[self.feature_idx], l2)
+            if reg is not None:  # the class's feature maps (MagnitudeRegression) decide level 3
+                est, sig = reg
+                k = int(np.clip(round(est), 1, len(kids3)))
+                l3 = kids3[k - 1]
+                c3 = float(_normal_cdf((k + 0.5 - est) / sig) - _normal_cdf((k - 0.5 - est) / sig))
+                mag = (1.0 if l2[1] == "+" else -1.0) * est * 1e-3
         why = []
         if c1 < CONF_MIN[0]:
             why.append(f"level-1 confidence {c1:.2f} < {CONF_MIN[0]}")
@@ -254,6 +340,7 @@ class PCTEnsemble:
     def _blob(self, meta: dict) -> dict:
         means = None if self.means is None else {k: v.astype(np.float32) for k, v in self.means.items()}
         return {"meta": meta, "trees": self.trees, "means": means, "lo": self.lo, "hi": self.hi,
+                "magnitude": self.magnitude,
                 "always_present": self.always_present, "presence": self.presence,
                 "class_support": self.class_support, "feature_idx": self.feature_idx, "seed": self.seed}
 
@@ -305,8 +392,13 @@ class PCTEnsemble:
         m.always_present = blob.get("always_present")
         m.presence = blob.get("presence")
         m.class_support = blob.get("class_support", {})
+        m.magnitude = blob.get("magnitude")
         m.means = None if blob["means"] is None else {k: v.astype(float) for k, v in blob["means"].items()}
         return m
+
+
+def _normal_cdf(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
 
 
 def observation_notes(record, camera: str | None = None, expected: set[str] | None = None) -> list[str]:

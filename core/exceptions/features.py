@@ -57,16 +57,26 @@ POSE_NAMES = ("pose_dx", "pose_dy", "pose_dz", "pose_rx", "pose_ry", "pose_rz")
 FT_NAMES = FT_STOP_NAMES + WINDOW_NAMES + POSE_NAMES
 _PART_FEATURES = ("cx", "cy", "w", "h", "phi", "area", "diff_cx", "diff_cy", "diff_area")
 REL_NAMES = ("rel_hole_dx", "rel_hole_dy", "rel_fixture_dx", "rel_fixture_dy")
-IMAGE_NAMES = tuple(f"{p}_{f}" for p in IMAGE_PARTS for f in _PART_FEATURES) + REL_NAMES
+#: the compact parts whose edges are measured (:func:`edge_features`)
+EDGE_PARTS = ("peg", "hole")
+_EDGE_FEATURES = ("el", "er", "et", "eb", "el_inv", "er_inv", "et_inv", "eb_inv")
+#: the board's edge against the table (:func:`board_edge_features`)
+BOARD_EDGE_NAMES = ("edge_table_x", "edge_fixture_x", "edge_gap")
+EDGE_NAMES = tuple(f"{p}_{f}" for p in EDGE_PARTS for f in _EDGE_FEATURES) + BOARD_EDGE_NAMES
+IMAGE_NAMES = tuple(f"{p}_{f}" for p in IMAGE_PARTS for f in _PART_FEATURES) + REL_NAMES + EDGE_NAMES
 FEATURE_NAMES = FT_NAMES + IMAGE_NAMES
 #: bumped when a feature's definition changes: a model of another version is refused at load
-FEATURE_VERSION = 2
+FEATURE_VERSION = 3  # 3: the edge features (EDGE_NAMES)
 F_MIN = 0.5  # N: below this the contact point is undefined (no contact): NaN
 WINDOW_STRIDE = 10  # samples (10 ms at 1 kHz) between the window's contact points
 #: eq. 9 keeps pixels where the mask exceeds the mean mask by more than this; the paper's 0 keeps
 #: every pixel some error-free mask missed (the segmentation's ragged boundary: the whole band),
 #: 0.5: pixels the part covers now and covered in fewer than half the error-free examples
 DIFF_MIN = 0.5
+#: rows (columns) with fewer mask pixels than this do not give an edge (a ragged boundary's
+#: stray pixels, a part's thin tip)
+EDGE_MIN_RUN = 3
+EDGE_TRIM = 0.1  # fraction of the rows' (columns') edge positions trimmed at each end
 
 
 def contact_point(wrench_tcp: np.ndarray) -> tuple[float, float, float]:
@@ -167,6 +177,69 @@ def part_features(mask: np.ndarray, mean_mask: np.ndarray | None, x0: float = 0.
     return out
 
 
+def _trimmed_mean(v: np.ndarray) -> float:
+    v = np.sort(np.asarray(v, float))
+    k = int(EDGE_TRIM * len(v))
+    return float(v[k:len(v) - k].mean())
+
+
+def mask_edges(mask: np.ndarray) -> tuple[float, float, float, float]:
+    """(left, right, top, bottom) edges of a mask, px of its own array (pixel boundaries: a mask
+    covering columns 5…9 has left 5, right 10): the first and one past the last mask pixel of
+    every row (column) with at least :data:`EDGE_MIN_RUN` pixels, trimmed-mean over those rows
+    (columns). Sub-pixel, and a ragged boundary's flipped pixels average out. NaN where fewer
+    than 3 rows or columns qualify."""
+    rows = np.flatnonzero(mask.sum(axis=1) >= EDGE_MIN_RUN)
+    cols = np.flatnonzero(mask.sum(axis=0) >= EDGE_MIN_RUN)
+    if len(rows) < 3 or len(cols) < 3:
+        return (math.nan,) * 4
+    r, c = mask[rows], mask[:, cols]
+    left, right = r.argmax(axis=1), mask.shape[1] - r[:, ::-1].argmax(axis=1)
+    top, bottom = c.argmax(axis=0), mask.shape[0] - c[::-1].argmax(axis=0)
+    return _trimmed_mean(left), _trimmed_mean(right), _trimmed_mean(top), _trimmed_mean(bottom)
+
+
+def edge_features(mask: np.ndarray, x0: float = 0.0, y0: float = 0.0) -> np.ndarray:
+    """:data:`_EDGE_FEATURES` of one part, full-image px: its edges (:func:`mask_edges`) and the
+    same edges made insensitive to the segmentation's erosion or dilation of the whole mask by r
+    px (core/cell/sensors.py): that moves the left edge by −r, the top by −r, the right and bottom
+    by +r and both extents w, h (eq. 4–5, from moments) by +2r, so left + h/2, right − h/2,
+    top + w/2 and bottom − w/2 do not move. Each holds where that edge and the perpendicular
+    extent's two edges border the background or a part painted under this one (the hole's far
+    wall beside the peg: left + h/2 at x−, right − h/2 at x+; the neighbouring hole's back wall,
+    top + w/2, at y+); an edge against a part painted over it (the peg over the hole) moves with
+    that part instead. NaN when the part is not in view."""
+    out = np.full(len(_EDGE_FEATURES), math.nan)
+    if mask is None or mask.sum() < 3 * EDGE_MIN_RUN:
+        return out
+    left, right, top, bottom = mask_edges(mask)
+    _, _, w, h, _ = moments(mask)
+    left, right, top, bottom = left + x0, right + x0, top + y0, bottom + y0
+    out[:] = (left, right, top, bottom, left + h / 2, right - h / 2, top + w / 2, bottom - w / 2)
+    return out
+
+
+def board_edge_features(parts: np.ndarray, x0: float = 0.0) -> np.ndarray:
+    """:data:`BOARD_EDGE_NAMES`: where the board (``fixture``) begins right of the ``table``, full-
+    image px, over the rows that have both: the table's last pixel + 1 and the fixture's first
+    pixel beside it, trimmed-mean over rows, and the mean gap between them (px; the segmentation
+    leaves one where both masks were eroded). NaN where fewer than 3 rows have both."""
+    from core.exceptions.frame import PART_ID  # frame.py imports mujoco; features stay importable alone
+
+    T, F = parts == PART_ID["table"], parts == PART_ID["fixture"]
+    has_t = T.any(axis=1)
+    t_end = np.where(has_t, T.shape[1] - T[:, ::-1].argmax(axis=1), 0)  # one past the table's last pixel
+    cols = np.arange(F.shape[1])
+    after = F & (cols[None, :] >= (t_end - 2)[:, None])  # the fixture from 2 px left of it on
+    has_f = after.any(axis=1)
+    ok = has_t & has_f
+    if ok.sum() < 3:
+        return np.full(len(BOARD_EDGE_NAMES), math.nan)
+    f_start = after[ok].argmax(axis=1)
+    te = t_end[ok]
+    return np.array([_trimmed_mean(te) + x0, _trimmed_mean(f_start) + x0, float(np.mean(np.maximum(f_start - te, 0)))])
+
+
 def mean_masks(records: list[ExceptionRecord]) -> dict[str, np.ndarray]:
     """eq. 8: element-wise mean mask per part over error-free examples with a frame, over the
     examples in which the part was segmented (a missed detection says nothing of where the part
@@ -204,7 +277,8 @@ def image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) ->
         out.append(part_features(fr.mask(p), mm, fr.roi_x0, fr.roi_y0))
     peg, hole, fix = out[:3]
     rel = np.array([hole[0] - peg[0], hole[1] - peg[1], fix[0] - peg[0], fix[1] - peg[1]])  # NaN if either is missing
-    return np.concatenate(out + [rel])
+    edges = [edge_features(fr.mask(p), fr.roi_x0, fr.roi_y0) for p in EDGE_PARTS]
+    return np.concatenate(out + [rel] + edges + [board_edge_features(fr.parts, fr.roi_x0)])
 
 
 #: columns of the eq. 8–10 difference features (the only ones that depend on the mean masks)
