@@ -25,6 +25,15 @@ continuous magnitude the estimate itself. Everything is fitted on the training e
 cross-validation: inside the fold). Where no map applies (no feature of the class in view), the
 ensemble's median class decides, as before.
 
+Levels 1–2 (issue 19): of the 74 features (F/T, pose, eq. 3–10 per part, edges) most say nothing
+of the class, and a split tries ⌊√F⌋+1 = 9 of them, so a rare but clear case (a y −1 mm peg that
+went in, told from the error-free ones by the TCP's 1 mm lateral offset alone) is isolated by
+chance features in some trees and not at all in others (measured: such entries named no_error
+at 0.72). So the ensemble is fitted twice on the training examples: once on all the modality's
+features, then on the :data:`TREE_FEATURES` of highest mean impurity decrease in the first (⌊√12⌋+1
+= 4 tried per split); the selection is part of the fit (inside the fold in cross-validation).
+A.4 grows its PCTs on all features; this is the deviation.
+
 Output (:class:`Context`): the label path, the confidence per level (probability of the chosen
 class), a continuous magnitude (signed, m) and a novelty flag: a feature outside the training support (the training range
 widened by a quarter of it plus a per-kind floor) of the predicted level-1 class's training
@@ -54,6 +63,9 @@ N_TREES = 50
 CONF_MIN = (0.6, 0.5)  # level 1, level 2: below → novel
 SUPPORT_WIDEN = 0.25
 PRESENT_MIN = 0.9  # a part in view in this fraction of the training frames is expected in view
+#: features the ensemble's trees are grown on: the most important ones (mean impurity decrease) of a
+#: first ensemble on all the modality's features, fitted on the same training examples (module docstring)
+TREE_FEATURES = 12
 MAG_TOP_K = 5  # maps (features) per level-2 class that estimate the magnitude
 MAG_DEGREE = 2  # polynomial degree of a feature's map to the magnitude
 MAG_MIN_ROWS = 8  # training examples of a class with the feature in view that a map needs
@@ -179,23 +191,36 @@ class PCTEnsemble:
         self.fallback: PCTEnsemble | None = None
         #: level 3 (:class:`MagnitudeRegression`, on the ``feature_idx`` columns); None: the median
         self.magnitude: MagnitudeRegression | None = None
+        #: positions within ``feature_idx`` of the features the trees use (None: all)
+        self.tree_cols: np.ndarray | None = None
 
     @property
     def max_features(self) -> int:
-        return int(math.isqrt(len(self.feature_idx))) + 1
+        n = len(self.feature_idx) if self.tree_cols is None else len(self.tree_cols)
+        return int(math.isqrt(n)) + 1
+
+    def _grow(self, X: np.ndarray, Ys: np.ndarray) -> list[DecisionTreeRegressor]:
+        rng = np.random.default_rng(self.seed)
+        n, trees = len(X), []
+        for b in range(self.n_trees):
+            idx = rng.integers(0, n, n)  # bootstrap replica
+            t = DecisionTreeRegressor(criterion="squared_error", max_features=min(self.max_features, X.shape[1]),
+                                      random_state=int(rng.integers(2**31)))
+            trees.append(t.fit(X[idx], Ys[idx]))
+        return trees
 
     def fit(self, X: np.ndarray, Y: np.ndarray, means: dict[str, np.ndarray] | None = None) -> "PCTEnsemble":
         """X (n, len(FEATURE_NAMES)) with NaN for missing; Y (n, L) binary label vectors."""
         X = np.asarray(X, float)[:, self.feature_idx]
         Ys = np.asarray(Y, float) * np.sqrt(class_weights(self.w0))
-        rng = np.random.default_rng(self.seed)
-        n = len(X)
-        self.trees = []
-        for b in range(self.n_trees):
-            idx = rng.integers(0, n, n)  # bootstrap replica
-            t = DecisionTreeRegressor(criterion="squared_error", max_features=min(self.max_features, X.shape[1]),
-                                      random_state=int(rng.integers(2**31)))
-            self.trees.append(t.fit(X[idx], Ys[idx]))
+        self.tree_cols = None
+        first = self._grow(X, Ys)  # on all features: which ones matter (module docstring)
+        if X.shape[1] > TREE_FEATURES:
+            imp = np.mean([t.feature_importances_ for t in first], axis=0)
+            self.tree_cols = np.sort(np.argsort(-imp, kind="stable")[:TREE_FEATURES])
+            self.trees = self._grow(X[:, self.tree_cols], Ys)
+        else:
+            self.trees = first
         self.means = means
         self.magnitude = MagnitudeRegression().fit(X, Y)
         with warnings.catch_warnings():  # a feature missing in every example: no support to test
@@ -224,7 +249,10 @@ class PCTEnsemble:
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
         """(n, L) class probabilities, the hierarchy respected."""
         # trees split on float32 thresholds; validated once here, not once per tree
-        X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, float))[:, self.feature_idx], dtype=np.float32)
+        X = np.atleast_2d(np.asarray(X, float))[:, self.feature_idx]
+        if self.tree_cols is not None:
+            X = X[:, self.tree_cols]
+        X = np.ascontiguousarray(X, dtype=np.float32)
         P = np.mean([t.predict(X, check_input=False) for t in self.trees], axis=0).reshape(len(X), -1)
         P = P / np.sqrt(class_weights(self.w0))
         for c, parent in L.PARENT.items():  # classes are ordered parents first
@@ -340,7 +368,7 @@ class PCTEnsemble:
     def _blob(self, meta: dict) -> dict:
         means = None if self.means is None else {k: v.astype(np.float32) for k, v in self.means.items()}
         return {"meta": meta, "trees": self.trees, "means": means, "lo": self.lo, "hi": self.hi,
-                "magnitude": self.magnitude,
+                "magnitude": self.magnitude, "tree_cols": self.tree_cols,
                 "always_present": self.always_present, "presence": self.presence,
                 "class_support": self.class_support, "feature_idx": self.feature_idx, "seed": self.seed}
 
@@ -393,6 +421,7 @@ class PCTEnsemble:
         m.presence = blob.get("presence")
         m.class_support = blob.get("class_support", {})
         m.magnitude = blob.get("magnitude")
+        m.tree_cols = blob.get("tree_cols")
         m.means = None if blob["means"] is None else {k: v.astype(float) for k, v in blob["means"].items()}
         return m
 
