@@ -8,7 +8,8 @@ import pytest
 from sklearn.tree import DecisionTreeRegressor
 
 from core.exceptions import labels as L
-from core.exceptions.context import ModelFileError, PCTEnsemble, class_weights, label_matrix
+from core.exceptions.context import (TREE_FEATURES, MagnitudeRegression, ModelFileError, PCTEnsemble, class_weights,
+                                    label_matrix)
 from core.exceptions.features import FEATURE_NAMES
 
 
@@ -51,18 +52,21 @@ def test_sklearn_split_is_the_pct_variance_reduction_split():
     w = class_weights(0.75)
     t = DecisionTreeRegressor(max_depth=1, max_features=None).fit(X, Y * np.sqrt(w))
     assert t.tree_.impurity[0] == pytest.approx(_var_eq13(Y, w) / Y.shape[1], rel=1e-9)
-    best = (-1.0, None, None)
     n = len(X)
+    per_feature = {}  # feature → (best reduction, its threshold)
     for f in range(X.shape[1]):
         xs = np.unique(X[:, f])
         for a, b in zip(xs, xs[1:]):
             thr = (a + b) / 2
             left = X[:, f] <= thr
             red = _var_eq13(Y, w) - (left.sum() * _var_eq13(Y[left], w) + (~left).sum() * _var_eq13(Y[~left], w)) / n
-            if red > best[0] + 1e-12:
-                best = (red, f, thr)
-    assert t.tree_.feature[0] == best[1]
-    assert t.tree_.threshold[0] == pytest.approx(best[2])
+            if red > per_feature.get(f, (-1.0, None))[0] + 1e-12:
+                per_feature[f] = (red, thr)
+    best = max(r for r, _ in per_feature.values())
+    # sklearn breaks a tie between equally good features at random: its feature is one of the best
+    f = int(t.tree_.feature[0])
+    assert per_feature[f][0] == pytest.approx(best, abs=1e-12)
+    assert t.tree_.threshold[0] == pytest.approx(per_feature[f][1])
     # and the weights change the chosen split compared to unweighted vectors on some data: the
     # criterion is not a no-op (w0^depth favours the top-level classes)
     assert not np.allclose(w, w[0])
@@ -77,8 +81,11 @@ def model():
 def test_ensemble_has_50_trees_sqrt_features_and_respects_hierarchy(model):
     m, X, labs = model
     assert len(m.trees) == 50
-    assert m.max_features == math.isqrt(len(FEATURE_NAMES)) + 1
+    # the trees grow on the TREE_FEATURES most important features of a first ensemble on all of them
+    assert len(m.tree_cols) == TREE_FEATURES and m.max_features == math.isqrt(TREE_FEATURES) + 1
     assert all(t.max_features == m.max_features for t in m.trees)
+    # the six informative features (0-5: the offsets) are among them, whatever the noise features
+    assert set(range(6)) <= set(m.tree_cols.tolist()), m.tree_cols
     P = m.predict_proba(X + np.random.default_rng(5).normal(0, 0.5, X.shape))
     for c, parent in L.PARENT.items():
         if parent is not None:
@@ -117,3 +124,37 @@ def test_model_file_round_trip_and_clear_errors(model, tmp_path):
     (tmp_path / "bad.joblib").write_bytes(b"not a model")
     with pytest.raises(ModelFileError, match=r"bad.joblib.*unreadable"):
         PCTEnsemble.load(tmp_path / "bad.joblib")
+
+
+def test_level_3_is_the_magnitude_maps_estimate_not_the_trees_median():
+    """MagnitudeRegression: within x−, a feature that measures the magnitude to 0.1 mm outweighs
+    noisy ones; level 3 is the rounded estimate, the continuous magnitude the estimate itself."""
+    rng = np.random.default_rng(3)
+    n = 60
+    mm = np.tile(np.arange(1, 11), n // 10).astype(float)
+    labs = [L.labels_for_offset(-m * 1e-3, 0.0) for m in mm]
+    X = rng.normal(0, 1, (n, 4))
+    X[:, 0] = 2.0 * mm + 5.0 + rng.normal(0, 0.2, n)  # the good feature: 0.1 mm
+    X[:, 1] = mm + rng.normal(0, 3.0, n)  # a poor one: 3 mm
+    reg = MagnitudeRegression(top_k=2).fit(X, label_matrix(labs))
+    assert [m[0] for m in reg.maps["x-"]] == [0, 1] and "x+" not in reg.maps  # by LOO σ; no x+ examples
+    assert reg.maps["x-"][0][4] < 0.2 < 2.0 < reg.maps["x-"][1][4]
+    est, sig = reg.predict(np.array([2.0 * 6.3 + 5.0, 0.0, 0.0, 0.0]), "x-")
+    assert est == pytest.approx(6.3, abs=0.15) and sig < 0.2  # the poor feature's 0 barely pulls it
+    assert reg.predict(np.array([np.nan, np.nan, 0.0, 0.0]), "x-") is None  # neither feature in view
+    # no extrapolation: beyond the training range the map holds its end value
+    assert reg.predict(np.array([500.0, np.nan, 0, 0]), "x-")[0] <= 10.5
+
+
+def test_decide_names_level_3_from_the_maps(model):
+    m, X, labs = model
+    x = np.zeros(len(FEATURE_NAMES))
+    x[0:6:2] = -6.2  # like the training x-6 examples, a little further
+    c = m.decide(m.predict_proba(x[None])[0], x)
+    assert c.levels == ("x", "x-", "x-6") and c.magnitude_m == pytest.approx(-6.2e-3, abs=0.4e-3)
+    assert 0.5 < c.confidence[2] <= 1.0
+    x[0:6:2] = -3.0
+    assert m.decide(m.predict_proba(x[None])[0], x).levels[2] == "x-3"
+    m2 = PCTEnsemble(seed=1).fit(X, label_matrix(labs))
+    m2.magnitude = None  # without the maps: the trees' median class, as before
+    assert m2.decide(m2.predict_proba(x[None])[0], x).levels[2].startswith("x-")

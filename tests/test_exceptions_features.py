@@ -1,12 +1,17 @@
-"""F/T contact point (A.4 eq. 1-2) and mask features (eq. 3-10), on constructed inputs."""
+"""F/T contact point (A.4 eq. 1-2) and mask features (eq. 3-10, edges), on constructed inputs."""
 
 import math
 
 import numpy as np
 import pytest
 
-from core.exceptions.features import (FEATURE_NAMES, IMAGE_NAMES, contact_point, features, mean_masks, orientation,
-                                      part_features)
+from dataclasses import replace
+
+from scipy import ndimage
+
+from core.cell.sensors import SensorConfig, segment_labels
+from core.exceptions.features import (FEATURE_NAMES, IMAGE_NAMES, board_edge_features, contact_point, edge_features,
+                                      features, mask_edges, mean_masks, orientation, part_features)
 from core.exceptions.frame import PART_ID, RecordFrame
 from core.exceptions.record import ExceptionRecord
 
@@ -70,3 +75,73 @@ def test_missing_part_gives_nan_image_features_but_ft_features_stay():
     rec.frame = None
     y = features(rec, means)
     assert np.all(np.isnan(y[len(FEATURE_NAMES) - len(IMAGE_NAMES):])) and np.isfinite(y[1])
+
+
+def _scene(hole_left=20):
+    """A fixture (label 2) with a hole (3) whose far wall is at column ``hole_left``, a peg (4)
+    painted over the hole's right part, and the table (1) left of column 8."""
+    parts = np.full((60, 90), PART_ID["fixture"], np.int8)
+    parts[:, :8] = PART_ID["table"]
+    parts[20:44, hole_left:60] = PART_ID["hole"]
+    parts[5:45, 34:70] = PART_ID["peg"]
+    return parts
+
+
+def _grow(parts, part, r):
+    """``part``'s mask eroded (r < 0) or dilated (r > 0) by |r| px, painted back in label order
+    (the segmentation stand-in's boundary error without its ragged flips)."""
+    m = parts == PART_ID[part]
+    cross = ndimage.generate_binary_structure(2, 1)
+    if r > 0:
+        m = ndimage.binary_dilation(m, cross, iterations=r)
+    elif r < 0:
+        m = ndimage.binary_erosion(m, cross, iterations=-r, border_value=1)
+    out = np.where(parts == PART_ID[part], 0, parts)
+    out[m & (out < PART_ID[part])] = PART_ID[part]
+    return out
+
+
+def test_mask_edges_are_the_first_and_one_past_the_last_pixel():
+    assert mask_edges(_mask()) == (5.0, 35.0, 10.0, 20.0)
+    thin = np.zeros((40, 60), bool)
+    thin[10, 5:30] = True  # one row: no column has EDGE_MIN_RUN pixels
+    assert all(math.isnan(v) for v in mask_edges(thin))
+
+
+def test_hole_far_edge_made_insensitive_to_erosion_and_dilation():
+    """el + h/2 (eq. 4-5's extent from moments) stays where the hole's far wall is when the mask
+    grows or shrinks by a pixel, and moves with the wall: the feature that tells x− magnitudes."""
+    inv, raw = [], []
+    for r in (-1, 0, 1):
+        f = edge_features(_grow(_scene(), "hole", r) == PART_ID["hole"])
+        raw.append(f[0])
+        inv.append(f[4])
+    assert raw == pytest.approx([21.0, 20.0, 19.0])  # the plain left edge moves by −r
+    assert max(inv) - min(inv) < 0.1, inv  # el_inv does not (the cross-shaped dilation rounds corners)
+    moved = edge_features(_scene(hole_left=16) == PART_ID["hole"])[4]
+    assert moved == pytest.approx(inv[1] - 4.0, abs=0.1)  # 4 px further: 4 px less
+    # through the segmentation stand-in itself (ragged boundary too), over many draws: el_inv
+    # spreads far less than the plain edge (measured ≈ 0.1 vs ≈ 0.8 px)
+    cfg = SensorConfig(seg_miss=0.0)
+    f = np.array([edge_features(segment_labels(_scene(), cfg, np.random.default_rng(k)) == PART_ID["hole"])
+                  for k in range(40)])
+    assert np.std(f[:, 4]) < 0.5 * np.std(f[:, 0]), (np.std(f[:, 4]), np.std(f[:, 0]))
+
+
+def test_board_edge_and_its_gap():
+    parts = _scene()
+    assert tuple(board_edge_features(parts, x0=100)) == (108.0, 108.0, 0.0)
+    eroded = _grow(_grow(parts, "table", -1), "fixture", -1)  # both shrink: a 2 px gap between them
+    assert tuple(board_edge_features(eroded)) == (7.0, 9.0, 2.0)
+    assert np.all(np.isnan(board_edge_features(np.full((60, 90), PART_ID["fixture"], np.int8))))
+
+
+def test_edge_features_missing_when_the_part_is_not_in_view():
+    rec = _record(_scene())
+    x = features(rec, None)
+    names = list(FEATURE_NAMES)
+    assert np.isfinite(x[names.index("hole_el_inv")]) and np.isfinite(x[names.index("edge_table_x")])
+    parts = _scene()
+    parts[parts == PART_ID["hole"]] = PART_ID["fixture"]
+    y = features(replace(rec, frame=replace(rec.frame, parts=parts)), None)
+    assert all(math.isnan(y[names.index(f"hole_{k}")]) for k in ("el", "er", "et", "eb", "el_inv", "eb_inv"))

@@ -33,7 +33,19 @@ that segmented the part, the difference thresholded at :data:`DIFF_MIN`). The pa
 are the peg, the target hole's inside, the fixture (the board) and the table beside it (the
 board's edges are where the table begins: calibration features in A.4 §3.6's words, needed here
 because the fault moves the board, not the robot's target). Where both are in view, the
-hole's centre relative to the peg's (px) and the fixture's relative to the peg's. A part that is
+hole's centre relative to the peg's (px) and the fixture's relative to the peg's.
+
+Edges (issue 19, :data:`EDGE_NAMES`): the segmentation stand-in (core/cell/sensors.py) erodes or
+dilates each part's whole mask by r ∈ {−1, 0, +1} px per frame, which at ≈ 2.1 px per mm of
+board offset moves an edge by up to half a class, and the centre of the hole's visible sliver
+(one edge the hole's wall, the other held by the peg painted over it) by a third of one
+(reports/exception-context.md, "repeat noise"). Per compact part (peg, hole): its left, right,
+top and bottom edges (:func:`mask_edges`: per row/column the first and one past the last pixel,
+trimmed mean; sub-pixel, the ragged band averages out), and each edge plus or minus half the
+perpendicular extent (w, h of eq. 4–5), which the same r grows by 2r (:func:`edge_features`):
+where the edge and the extent border the background or parts painted under this one, these
+do not move with r. The board's edge against the table (:func:`board_edge_features`: both masks'
+edges and the gap between them). A part that is
 not in view (empty mask) or a record without a frame gives NaN features (missing; the
 classifier's trees route them, and the F/T part still classifies): :func:`missing_parts` names
 them for the exception's words. A difference without pixels has area 0 and a NaN centre.

@@ -29,7 +29,7 @@ from core.cell.sensors import describe_sensing
 from core.exceptions import labels as L
 from core.exceptions.dataset import Dataset, generate, load_dataset
 from core.exceptions.evaluate import accuracy, confusion, cross_validate, fit, magnitude_rmse, predict
-from core.exceptions.features import FT_NAMES, ft_features
+from core.exceptions.features import FEATURE_NAMES, FT_NAMES, feature_matrix, ft_features
 from core.experiments.report import git_commit, write
 
 SEED = 0
@@ -162,6 +162,17 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
                 fig = out_dir / f"{name}-{obj}.png"
                 _fig_confusion(preds, tr.labels, fig, f"object {obj}: out-of-fold predictions, both modalities")
                 r["figure"] = fig.name
+        if obj == "A" and true_masks is not None:
+            r["repeat_noise"] = _repeat_noise(tr, true_masks)
+            md += ["", "### Why sensed masks cost level 3: repeat noise per feature", "", REPEAT_NOISE_TEXT, "",
+                   "| feature | " + " | ".join(SIDES) + " |", "|---|" + "---|" * len(SIDES)]
+            for f in NOISE_FEATURES:
+                cells = []
+                for side in SIDES:
+                    v = r["repeat_noise"][side].get(f)
+                    cells.append("—" if v is None else f"{v['mm_sensed']:.2f} / {v['mm_true']:.2f} ({v['sd_sensed']:.2f} / "
+                                 f"{v['sd_true']:.2f} px)")
+                md.append(f"| `{f}` | " + " | ".join(cells) + " |")
         if obj == "A":
             fig = out_dir / f"{name}-ralpha.png"
             r["ralpha_spearman"] = _fig_ralpha(tr, fig)
@@ -170,15 +181,16 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
                    "own face (±17.5 / ±12.5 mm) for every offset: the wiggle's tilt torques (0.77, 0.91 N·m) exceed "
                    "the ≈ 0.17 N·m a 10 N push resists on the peg's half-width, so the peg rocks onto whichever "
                    "corner the wiggle's phase picked. No sign, frame or axis mix-up was found (tests/"
-                   "test_exceptions_features.py recovers r from r × F). Over the record's last second "
-                   "(`ftw_*`) the centre of pressure moves between the edges the peg rocks on, and the hole's edge "
-                   "is one of them. Spearman's ρ against the offset: " + ", ".join(
+                   "test_exceptions_features.py recovers r from r × F). " + FT_TEXT + " Spearman's ρ against the "
+                   "offset: " + ", ".join(
                        f"{k} {v:+.2f}" for k, v in r["ralpha_spearman"].items()) + ".", "",
                    f"![r(alpha) against the true offset]({name}-ralpha.png)", ""]
         md += ["", "Rows \"true masks\": the same runs with the frame's true part labels in place of the "
                "segmentation stand-in's masks, to judge what the masks' imperfection costs; nothing decides on them. "
-               "Level 3 is the median of the predicted magnitude classes under the predicted level 2 (the least "
-               "expected error in mm); \"by argmax\" is the most probable class, the 0-1 loss's choice.",
+               "Level 3 is the rounded estimate of the predicted level-2 class's magnitude maps "
+               "(core/exceptions/context.py `MagnitudeRegression`: per feature a quadratic map to the magnitude "
+               "fitted on that class's training examples, the 5 of least leave-one-out σ averaged with weights 1/σ²); "
+               "\"by argmax\" is the ensemble's most probable magnitude class, the 0-1 loss's choice, beside it.",
                "", f"![confusion matrices, object {obj}]({name}-{obj}.png)", ""]
         md += _provenance(name, ds, workers) + [""]
         res["objects"][obj] = r
@@ -188,6 +200,75 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
            "", f"Experiment wall time (data sets already generated): {res['wall_time_s']:.0f} s."]
     write(out_dir, name, md, res)
     return res
+
+
+SIDES = ("x+", "x-", "y+", "y-")
+NOISE_FEATURES = ("hole_cx", "hole_cy", "hole_el", "hole_el_inv", "hole_er", "hole_er_inv", "hole_et", "hole_et_inv",
+                  "hole_eb", "fixture_cx", "fixture_cy", "fixture_w", "table_area", "edge_table_x", "edge_fixture_x",
+                  "peg_w")
+REPEAT_NOISE_TEXT = (
+    "Per level-2 class (the 30 entries of one sign, entries whose outcome contradicts their label left out), "
+    "each feature's least-squares slope against the magnitude and its pooled standard deviation between the 3 "
+    "repeats of one offset; a cell is that standard deviation in mm of offset (sd / |slope|), sensed masks / "
+    "true masks, and in px. The frame is the same cast either way: only the segmentation stand-in differs, "
+    "and it moves each part's whole boundary by r ∈ {−1, 0, +1} px (one draw per part and frame) and flips "
+    "10 % of the 1 px band. One millimetre of board offset is ≈ 2.1 px here, so an edge is off by up to "
+    "0.48 mm and a centre between a moving edge and one held by the peg (the visible sliver of the hole: "
+    "`hole_cx`, ≈ 1 px/mm) by a third of a class (sd ≈ 0.33 mm, against ≤ 0.11 mm with true masks). The "
+    "ragged band averages out over a boundary's length; the erosion/dilation does not. The `*_inv` edges "
+    "(core/exceptions/features.py `edge_features`) add half the perpendicular extent, which the same r "
+    "grows by 2r: the hole's far wall then moves by < 0.1 mm between repeats at x+ and y+ (the "
+    "neighbouring hole's back wall) and ≈ 0.3 mm at x−. y− has no such edge (the hole shows as a "
+    "sliver ≤ 6 px tall under the peg, its top held by the peg): it stays the weakest class. The board's "
+    "edge against the table moves with both masks' r (`edge_*`: ≈ 0.3 mm). The second cause was the "
+    "classifier: a tree's leaves hold the 3 repeats of a magnitude class at best, so its level-3 "
+    "splits fall wherever one repeat's noise put them; the magnitude maps use the order of the classes.")
+FT_TEXT = (
+    "Why F/T-only level 3 stays near chance, traced in one fresh x −8 mm run (MuJoCo contacts at the "
+    "stop): the peg touches the board in one point, `hole_A_wall0` at base (433.2, −12.6, 50.0) mm with "
+    "the TCP at (450.5, −1.1): the peg's corner, resting on the hole's −y rim. Every failed record has "
+    "the TCP ≈ 1.0 mm off the task frame in y (`pose_dy`, the controllers' slightly wrong tool model), so "
+    "the peg's long side overlaps that rim by ≈ 1 mm whatever the x offset, and the wiggle rocks the peg "
+    "between the two far corners of its support (the rim strip and the board beyond the hole), which are "
+    "the peg's own corners. The one corner of the support that depends on the offset (the hole's edge, "
+    "17.5 − |d| mm from the centre) is not where the wiggle's torque puts the centre of pressure, so "
+    "no r(α) of the stop or the window measures it. Reading it would take a probing motion in the "
+    "skill (a tilt towards the hole until the peg drops onto the edge) and a new data set; not done here.")
+
+
+def _repeat_noise(tr: Dataset, true_records) -> dict:
+    """Per level-2 class and feature of :data:`NOISE_FEATURES`: the slope px/mm against the
+    magnitude, the pooled repeat sd (sensed and true masks, px) and both in mm (sd / |slope|)."""
+    Xs, Xt = feature_matrix(tr.records, None), feature_matrix(true_records, None)
+    out: dict = {}
+    for side in SIDES:
+        k = 0 if side[0] == "x" else 1
+        rows = np.array([lab.l2 == side and o == "failed" for lab, o in zip(tr.labels, tr.outcome)])
+        mm = np.abs(tr.offsets_m[rows, k]) * 1e3
+        out[side] = {}
+        for f in NOISE_FEATURES:
+            j = FEATURE_NAMES.index(f)
+            cell = {}
+            for tag, X in (("sensed", Xs), ("true", Xt)):
+                v = X[rows, j]
+                ok = np.isfinite(v)
+                if ok.sum() < 10:
+                    cell = None
+                    break
+                slope = float(np.polyfit(mm[ok], v[ok], 1)[0])
+                res, dof = [], 0
+                for u in np.unique(mm[ok]):
+                    g = v[ok][mm[ok] == u]
+                    if len(g) >= 2:
+                        res.extend(g - g.mean())
+                        dof += len(g) - 1
+                sd = float(np.sqrt(np.sum(np.square(res)) / max(dof, 1)))
+                cell[f"slope_{tag}"] = slope
+                cell[f"sd_{tag}"] = sd
+                cell[f"mm_{tag}"] = sd / abs(slope) if slope else float("inf")
+            if cell is not None:
+                out[side][f] = cell
+    return out
 
 
 NOTES = """## How to read this
@@ -205,7 +286,15 @@ NOTES = """## How to read this
   1 px and ragged; no lighting, texture or class confusion), seeded per attempt; the true labels
   are kept in the data set to judge only. The parts of interest are the peg, the target hole's
   inside and the fixture. The image features are eq. 3–10 from image moments (sub-pixel), plus
-  the hole's and the fixture's centre relative to the peg's.
+  the hole's and the fixture's centre relative to the peg's, the peg's and the hole's edges (and
+  the edges made insensitive to the masks' ±1 px erosion/dilation, "repeat noise" below) and the
+  board's edge against the table.
+- The classifier (core/exceptions/context.py): levels 1–2 from the PCT ensemble (50 trees, A.4
+  §3.7), grown on the 12 most important features of a first ensemble on all the modality's
+  features (both fitted on the training fold; measured on seed 0, both modalities: 12 features
+  0.994 / 0.992, 8: 0.994 / 0.983, 16: 0.972 / 0.967, 24: 0.983 / 0.975, all 74: 0.972 / 0.967 at
+  levels 1 / 2 — the choice of 12 was made on this data set, so levels 1–2 above 0.98 are
+  optimistic by that choice); level 3 from the magnitude maps (below the table).
 - F/T: eq. 1–2 at the stop, and the same over the record's last second (its mean wrench, the
   10th/90th percentiles of r_x, r_y; figure "r(α)" below shows why: at the stop the wiggle has
   rocked the peg onto a corner of its own face). The F/T and the joints are read through the
