@@ -30,10 +30,11 @@ def model():
     return PCTEnsemble.load(DEFAULT_MODEL, camera=CELL_D435I.name, task="insertion_A")
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 not reached: the shipped model's 10-fold CV is 0.972 / 0.967 "
-                   "/ 0.575 (both) and 0.978 / 0.967 / 0.20 (F/T only) against the paper's 0.98 / 1.0 / 0.68 "
-                   "and 0.92 / 0.95 / 0.61 (reports/exception-context.md); strict: a model that reaches them "
-                   "turns this into a failure until the mark is removed")
+@pytest.mark.xfail(strict=True, reason="issue 19 half reached: the shipped model's 10-fold CV is 0.994 / 0.992 "
+                   "/ 0.900 (both: above the paper's 0.98 / 1.0 / 0.68 as held here) but F/T only 0.972 / 0.967 / "
+                   "0.25 against the paper's 0.92 / 0.95 / 0.61 — level 3 from F/T needs a probing motion and a "
+                   "new data set (reports/exception-context.md, r(α)); strict: a model that reaches them turns "
+                   "this into a failure until the mark is removed")
 def test_shipped_models_recorded_cross_validation_is_at_least_the_papers(model):
     meta = model.meta
     assert meta["camera"] == CELL_D435I.name and meta["task"] == "insertion_A" and meta["n_train"] == 180
