@@ -19,7 +19,8 @@ and the features that resolve them are few (reports/exception-context.md "repeat
 each level-2 class, every feature gets a quadratic map to the magnitude in mm fitted on that
 class's training examples, with its leave-one-out residual σ; the :data:`MAG_TOP_K` maps of least
 σ each estimate the magnitude of an exception and the estimates are averaged with weights 1/σ²
-(the least-variance combination of independent estimates). Level 3 is the class of the rounded
+(the least-variance combination of independent estimates; the maps' errors are not quite
+independent, so σ_combined is optimistic). Level 3 is the class of the rounded
 estimate, its confidence the probability of that class under N(estimate, σ_combined²), the
 continuous magnitude the estimate itself. Everything is fitted on the training examples only (in
 cross-validation: inside the fold). Where no map applies (no feature of the class in view), the
@@ -35,9 +36,9 @@ features, then on the :data:`TREE_FEATURES` of highest mean impurity decrease in
 A.4 grows its PCTs on all features; this is the deviation.
 
 Output (:class:`Context`): the label path, the confidence per level (probability of the chosen
-class), a continuous magnitude (signed, m) and a novelty flag: a feature outside the training support (the training range
-widened by a quarter of it plus a per-kind floor) of the predicted level-1 class's training
-examples, a feature missing that training always had
+class), a continuous magnitude (signed, m) and a novelty flag: a feature outside the training
+support (the training range widened by a quarter of it plus a per-kind floor) of the predicted
+level-1 class's training examples, a feature missing that training always had
 (e.g. the peg not in view), or a level-1/2 confidence below threshold.
 """
 
