@@ -293,8 +293,10 @@ NOTES = """## How to read this
   §3.7), grown on the 12 most important features of a first ensemble on all the modality's
   features (both fitted on the training fold; measured on seed 0, both modalities: 12 features
   0.994 / 0.992, 8: 0.994 / 0.983, 16: 0.972 / 0.967, 24: 0.983 / 0.975, all 74: 0.972 / 0.967 at
-  levels 1 / 2 — the choice of 12 was made on this data set, so levels 1–2 above 0.98 are
-  optimistic by that choice); level 3 from the magnitude maps (below the table).
+  levels 1 / 2; over CV seeds 2–4, levels 1 / 2 / 3: 12 features 0.985 / 0.986 / 0.886, 16:
+  0.993 / 0.989 / 0.886, 8: 0.983 / 0.978 / 0.875, all 74: 0.981 / 0.975 / 0.872 — the choice of
+  12 was made on this data set, and seed 0's margin over all 74 features is its largest); level 3
+  from the magnitude maps (below the table), which make most of the difference at level 3.
 - F/T: eq. 1–2 at the stop, and the same over the record's last second (its mean wrench, the
   10th/90th percentiles of r_x, r_y; figure "r(α)" below shows why: at the stop the wiggle has
   rocked the peg onto a corner of its own face). The F/T and the joints are read through the
