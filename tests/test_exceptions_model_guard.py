@@ -30,17 +30,21 @@ def model():
     return PCTEnsemble.load(DEFAULT_MODEL, camera=CELL_D435I.name, task="insertion_A")
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 half reached: the shipped model's 10-fold CV is 0.994 / 0.992 "
-                   "/ 0.900 (both: above the paper's 0.98 / 1.0 / 0.68 as held here) but F/T only 0.972 / 0.967 / "
-                   "0.25 against the paper's 0.92 / 0.95 / 0.61 — level 3 from F/T needs a probing motion and a "
-                   "new data set (reports/exception-context.md, r(α)); strict: a model that reaches them turns "
-                   "this into a failure until the mark is removed")
-def test_shipped_models_recorded_cross_validation_is_at_least_the_papers(model):
+def test_shipped_models_recorded_cross_validation_is_at_least_the_papers_both_modalities(model):
     meta = model.meta
     assert meta["camera"] == CELL_D435I.name and meta["task"] == "insertion_A" and meta["n_train"] == 180
-    both, ft = meta["score_cv10"], meta["score_cv10_ft"]
+    both = meta["score_cv10"]
     for lev, want in zip(("level1", "level2", "level3"), PAPER_BOTH):
         assert both[lev] >= want, (lev, both)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19 not reached for F/T only: the shipped model's 10-fold CV is "
+                   "0.972 / 0.967 / 0.25 against the paper's 0.92 / 0.95 / 0.61 (both modalities 0.994 / 0.992 "
+                   "/ 0.900 pass above) — level 3 from F/T needs a probing motion in the skill and a new data set "
+                   "(reports/exception-context.md, r(α)); strict: a model that reaches it turns this into a "
+                   "failure until the mark is removed")
+def test_shipped_models_recorded_cross_validation_is_at_least_the_papers_ft_only(model):
+    ft = model.meta["score_cv10_ft"]
     for lev, want in zip(("level1", "level2", "level3"), PAPER_FT):
         assert ft[lev] >= want, (lev, ft)
 
