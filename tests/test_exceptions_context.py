@@ -140,7 +140,9 @@ def test_level_3_is_the_magnitude_maps_estimate_not_the_trees_median():
     assert [m[0] for m in reg.maps["x-"]] == [0, 1] and "x+" not in reg.maps  # by LOO σ; no x+ examples
     assert reg.maps["x-"][0][4] < 0.2 < 2.0 < reg.maps["x-"][1][4]
     est, sig = reg.predict(np.array([2.0 * 6.3 + 5.0, 0.0, 0.0, 0.0]), "x-")
-    assert est == pytest.approx(6.3, abs=0.15) and sig < 0.2  # the poor feature's 0 barely pulls it
+    assert est == pytest.approx(6.3, abs=0.15)  # the poor feature's 0 barely pulls it
+    # σ: the combination's leave-one-out error on the training examples, about the good map's
+    assert sig == reg.sigma["x-"] and 0.05 <= sig < 0.3
     assert reg.predict(np.array([np.nan, np.nan, 0.0, 0.0]), "x-") is None  # neither feature in view
     # no extrapolation: beyond the training range the map holds its end value
     assert reg.predict(np.array([500.0, np.nan, 0, 0]), "x-")[0] <= 10.5

@@ -19,9 +19,10 @@ and the features that resolve them are few (reports/exception-context.md "repeat
 each level-2 class, every feature gets a quadratic map to the magnitude in mm fitted on that
 class's training examples, with its leave-one-out residual σ; the :data:`MAG_TOP_K` maps of least
 σ each estimate the magnitude of an exception and the estimates are averaged with weights 1/σ²
-(the least-variance combination of independent estimates; the maps' errors are not quite
-independent, so σ_combined is optimistic). Level 3 is the class of the rounded
-estimate, its confidence the probability of that class under N(estimate, σ_combined²), the
+(the least-variance combination of independent estimates). Level 3 is the class of the rounded
+estimate, its confidence the probability of that class under N(estimate, σ²) with σ the
+combination's own leave-one-out error on the class's training examples (the maps' errors are
+correlated: 1/√Σw would be optimistic; still optimistic by the choice of the maps), the
 continuous magnitude the estimate itself. Everything is fitted on the training examples only (in
 cross-validation: inside the fold). Where no map applies (no feature of the class in view), the
 ensemble's median class decides, as before.
@@ -125,11 +126,13 @@ class MagnitudeRegression:
     def __init__(self, top_k: int = MAG_TOP_K, degree: int = MAG_DEGREE):
         self.top_k, self.degree = top_k, degree
         self.maps: dict[str, list[tuple]] = {}
+        #: per level-2 class: the leave-one-out RMS error of the combined estimate on its training examples, mm
+        self.sigma: dict[str, float] = {}
 
     def fit(self, X: np.ndarray, Y: np.ndarray) -> "MagnitudeRegression":
         """X (n, F) features (NaN: missing), Y (n, L) label vectors."""
         X, Y = np.asarray(X, float), np.asarray(Y)
-        self.maps = {}
+        self.maps, self.sigma = {}, {}
         for c2 in L.LEVEL2:
             kids = [c for c in L.LEVEL3 if L.PARENT[c] == c2]
             rows = np.flatnonzero(Y[:, [L.INDEX[c] for c in kids]].sum(axis=1) > 0)
@@ -137,11 +140,25 @@ class MagnitudeRegression:
                 continue
             mm = np.array([abs(L.signed_mm(kids[int(np.argmax(Y[i, [L.INDEX[c] for c in kids]]))])[1])
                            for i in rows], float)
-            maps = [m for m in (self._fit_one(j, X[rows, j], mm) for j in range(X.shape[1])) if m is not None]
-            self.maps[c2] = sorted(maps, key=lambda m: m[4])[:self.top_k]
+            fits = [m for m in (self._fit_one(j, X[rows, j], mm) for j in range(X.shape[1])) if m is not None]
+            fits = sorted(fits, key=lambda m: m[0][4])[:self.top_k]
+            self.maps[c2] = [m for m, _ in fits]
+            # the combination's own leave-one-out error: each map's leave-one-out estimate of every
+            # example, averaged as predict() does (the maps' errors are correlated, so this is
+            # larger than 1/√Σw); the level-3 confidence is computed with it
+            num, den = np.zeros(len(rows)), np.zeros(len(rows))
+            for m, loo_est in fits:
+                ok = np.isfinite(loo_est)
+                num[ok] += np.clip(loo_est[ok], 0.5, L.MAGNITUDES_MM[-1] + 0.5) / m[4] ** 2
+                den[ok] += 1.0 / m[4] ** 2
+            ok = den > 0
+            self.sigma[c2] = max(float(np.sqrt(np.mean((num[ok] / den[ok] - mm[ok]) ** 2))), MAG_SIGMA_MIN) \
+                if ok.any() else math.nan
         return self
 
-    def _fit_one(self, j: int, f: np.ndarray, mm: np.ndarray) -> tuple | None:
+    def _fit_one(self, j: int, f: np.ndarray, mm: np.ndarray) -> tuple[tuple, np.ndarray] | None:
+        """One feature's map (the tuple of :attr:`maps`) and its leave-one-out estimate of every
+        example (NaN where the feature is missing), mm."""
         ok = np.isfinite(f)
         if ok.sum() < MAG_MIN_ROWS:
             return None
@@ -155,11 +172,13 @@ class MagnitudeRegression:
         lev = np.einsum("ij,ji->i", A, pinv)  # the hat matrix's diagonal
         loo = (mm[ok] - A @ coef) / np.maximum(1.0 - lev, 1e-3)  # leave-one-out residuals, mm
         sigma = max(float(np.sqrt(np.mean(loo ** 2))), MAG_SIGMA_MIN)
-        return (j, mu, sd, coef, sigma, float(z.min()), float(z.max()))
+        loo_est = np.full(len(f), math.nan)
+        loo_est[ok] = mm[ok] - loo
+        return (j, mu, sd, coef, sigma, float(z.min()), float(z.max())), loo_est
 
     def predict(self, x: np.ndarray, c2: str) -> tuple[float, float] | None:
-        """(|magnitude| mm, its σ mm) of one feature vector under level-2 class ``c2``; None when
-        no map of the class has its feature."""
+        """(|magnitude| mm, its σ mm: the class's :attr:`sigma`) of one feature vector under
+        level-2 class ``c2``; None when no map of the class has its feature."""
         est, w = [], []
         for j, mu, sd, coef, sigma, zlo, zhi in self.maps.get(c2, []):
             if not np.isfinite(x[j]):
@@ -171,7 +190,8 @@ class MagnitudeRegression:
         if not est:
             return None
         w = np.array(w)
-        return float(np.dot(w, est) / w.sum()), float(1.0 / math.sqrt(w.sum()))
+        sig = self.sigma.get(c2, math.nan)
+        return float(np.dot(w, est) / w.sum()), float(sig if np.isfinite(sig) else 1.0 / math.sqrt(w.sum()))
 
 
 class PCTEnsemble:
