@@ -61,7 +61,7 @@ class CorrectionIn(BaseModel):
     operator: str = Field("", max_length=64)
 
     @model_validator(mode="after")
-    def _something(self):
+    def _params_or_from_tool(self):
         if not self.params and not self.from_tool:
             raise ValueError("a correction needs params (the step skill's parameter values) or from_tool: true "
                              "(aim where the tool was guided)")

@@ -128,12 +128,16 @@ def test_hole_far_edge_made_insensitive_to_erosion_and_dilation():
     assert np.std(f[:, 4]) < 0.5 * np.std(f[:, 0]), (np.std(f[:, 4]), np.std(f[:, 0]))
 
 
+def _board(parts):
+    return parts == PART_ID["table"], parts == PART_ID["fixture"]
+
+
 def test_board_edge_and_its_gap():
     parts = _scene()
-    assert tuple(board_edge_features(parts, x0=100)) == (108.0, 108.0, 0.0)
+    assert tuple(board_edge_features(*_board(parts), x0=100)) == (108.0, 108.0, 0.0)
     eroded = _grow(_grow(parts, "table", -1), "fixture", -1)  # both shrink: a 2 px gap between them
-    assert tuple(board_edge_features(eroded)) == (7.0, 9.0, 2.0)
-    assert np.all(np.isnan(board_edge_features(np.full((60, 90), PART_ID["fixture"], np.int8))))
+    assert tuple(board_edge_features(*_board(eroded))) == (7.0, 9.0, 2.0)
+    assert np.all(np.isnan(board_edge_features(*_board(np.full((60, 90), PART_ID["fixture"], np.int8)))))
 
 
 def test_edge_features_missing_when_the_part_is_not_in_view():

@@ -13,6 +13,8 @@ import { parseNumber } from "./units.js";
 
 const $ = (id) => document.getElementById(id);
 function say(el, text, kind = "info") { el.textContent = text; el.className = `msg ${kind}`; }
+/** A request the server refused (its message says what is allowed) or a bad field, in the card's message line. */
+function failed(e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
 const ACTIVE = new Set(["queued", "running", "awaiting_operator"]);
 const ctx = { tasks: [], run: null, wsOpen: false };
 
@@ -28,7 +30,7 @@ const CARD = `
   </div>
   <p id="task-desc" class="hint"></p>
   <div class="skill-row">
-    <label>Device fault <select id="task-fault"><option value="">— pick one —</option></select></label>
+    <label>Device fault <select id="task-fault"></select></label>
     <label>dx <input id="task-fault-dx" type="text" inputmode="decimal" value="7" size="5" title="misplaced: extra offset along base x, mm (within ±12)"> mm</label>
     <label>dy <input id="task-fault-dy" type="text" inputmode="decimal" value="0" size="5" title="misplaced: extra offset along base y, mm (within ±12)"> mm</label>
     <button id="task-fault-btn" type="button" title="the next task runs' devices carry it until it is undone in Fault injection">Inject</button>
@@ -101,13 +103,13 @@ async function start() {
     const run = await api("POST", `/api/tasks/${$("task-name").value}/runs`, { variant: $("task-variant").value, seed });
     say($("task-msg"), `task run ${run.id} started`);
     show(run);
-  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  } catch (e) { failed(e); }
 }
 
 async function abort() {
   if (!ctx.run) return;
   try { show(await api("POST", `/api/task-runs/${ctx.run.id}/abort`)); say($("task-msg"), "aborted: the robot holds where it stopped"); }
-  catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  catch (e) { failed(e); }
 }
 
 async function correct() {
@@ -116,7 +118,7 @@ async function correct() {
     const params = parseParams($("task-correct-params").value);
     show(await api("POST", `/api/task-runs/${ctx.run.id}/correction`, { params }));
     say($("task-msg"), "correction sent: the step runs again with it");
-  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  } catch (e) { failed(e); }
 }
 
 /** A device fault for the next task runs (POST /api/faults, kind device_fault): the step it aims at
@@ -138,14 +140,14 @@ async function injectFault() {
     await api("POST", "/api/faults", body);
     say($("task-msg"), `device fault ${fault} (step ${step.name}) injected: the next task run's device has it`);
     await loadFaults(); // the fault list and the scene label show it
-  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  } catch (e) { failed(e); }
 }
 
 async function guide() {
   try {
     const run = await api("POST", "/api/skills/guidance/runs", { params: {} });
     say($("task-msg"), `guidance run ${run.id}: drag the gizmo to put the tool on the ${ctx.run.current_step} step's target, then "Use the tool's place"`);
-  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  } catch (e) { failed(e); }
 }
 
 async function fromTool() {
@@ -155,7 +157,7 @@ async function fromTool() {
     const params = text ? parseParams(text) : {};
     show(await api("POST", `/api/task-runs/${ctx.run.id}/correction`, { params, from_tool: true }));
     say($("task-msg"), "the step runs again, aimed where you put the tool");
-  } catch (e) { say($("task-msg"), e instanceof ApiError ? e.message : String(e), "error"); }
+  } catch (e) { failed(e); }
 }
 
 function follow() {

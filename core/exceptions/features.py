@@ -231,14 +231,12 @@ def edge_features(mask: np.ndarray, x0: float = 0.0, y0: float = 0.0) -> np.ndar
     return out
 
 
-def board_edge_features(parts: np.ndarray, x0: float = 0.0) -> np.ndarray:
-    """:data:`BOARD_EDGE_NAMES`: where the board (``fixture``) begins right of the ``table``, full-
-    image px, over the rows that have both: the table's last pixel + 1 and the fixture's first
+def board_edge_features(table: np.ndarray, fixture: np.ndarray, x0: float = 0.0) -> np.ndarray:
+    """:data:`BOARD_EDGE_NAMES` from the ``table`` and ``fixture`` (the board) masks, (H, W) bool:
+    where the board begins right of the table, full-image px, over the rows that have both: the table's last pixel + 1 and the fixture's first
     pixel beside it, trimmed-mean over rows, and the mean gap between them (px; the segmentation
     leaves one where both masks were eroded). NaN where fewer than 3 rows have both."""
-    from core.exceptions.frame import PART_ID  # frame.py imports mujoco; features stay importable alone
-
-    T, F = parts == PART_ID["table"], parts == PART_ID["fixture"]
+    T, F = np.asarray(table, bool), np.asarray(fixture, bool)
     has_t = T.any(axis=1)
     t_end = np.where(has_t, T.shape[1] - T[:, ::-1].argmax(axis=1), 0)  # one past the table's last pixel
     cols = np.arange(F.shape[1])
@@ -290,7 +288,7 @@ def image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) ->
     peg, hole, fix = out[:3]
     rel = np.array([hole[0] - peg[0], hole[1] - peg[1], fix[0] - peg[0], fix[1] - peg[1]])  # NaN if either is missing
     edges = [edge_features(fr.mask(p), fr.roi_x0, fr.roi_y0) for p in EDGE_PARTS]
-    return np.concatenate(out + [rel] + edges + [board_edge_features(fr.parts, fr.roi_x0)])
+    return np.concatenate(out + [rel] + edges + [board_edge_features(fr.mask("table"), fr.mask("fixture"), fr.roi_x0)])
 
 
 #: columns of the eq. 8–10 difference features (the only ones that depend on the mean masks)

@@ -81,6 +81,8 @@ MAX_ATTEMPTS = 4  # per step in the full loop: the first, a strategy's, the oper
 SLIP_PROBE_R = 0.0025
 SLIP_PROBE_N = 6
 RETRY_ATTEMPTS = 3  # the baseline: the first and two retries
+#: m, the longest pin travel of the variants: a push that stopped deeper went beside the pin
+PIN_TRAVEL_MAX = max(v.pin_travel for v in VARIANTS.values())
 
 
 def step_of(name: str) -> Step:
@@ -144,8 +146,7 @@ def context_of(step: str, result: dict) -> str:
     s = step_of(step)
     if reason in s.contexts:
         return reason
-    travel = VARIANTS[result["variant"]].pin_travel if result.get("variant") in VARIANTS else 0.004
-    if step == "pin" and (result.get("pin_travel_sensed") or 0.0) > travel + 0.002:
+    if step == "pin" and (result.get("pin_travel_sensed") or 0.0) > PIN_TRAVEL_MAX + 0.002:
         return "pin_slipped"  # stopped (a force limit) deeper than the pin goes: the tool went beside it
     phase = result.get("phase_reached")
     if reason == "no_contact" or phase in ("approach", "contact"):

@@ -143,6 +143,18 @@ class _Step(ConstrainedSkill):
         self.tree_failure = reason
         return FAILURE
 
+    def first_residual(self) -> float:
+        """First contact's depth past the expected target along the tool axis, m (sensed; > 0
+        deeper; NaN before contact)."""
+        return float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else math.nan
+
+
+def pushed_through(variant: str, depth: float) -> bool:
+    """Is a pin touched ``depth`` (m) below its top at rest one that is already pushed through
+    (within PUSHED_BAND of the variant's pin travel)?"""
+    travel = VARIANTS[variant].pin_travel
+    return travel - PUSHED_BAND[0] <= depth <= travel + PUSHED_BAND[1]
+
 
 # ---- gap --------------------------------------------------------------------------------------
 
@@ -158,10 +170,9 @@ class Seat(Leaf):
         if c.t - c.t_contact < p.t_seat:
             return RUNNING
         r = c.resting_residual()  # where the tool rests now: it may have slid off the rim since the touch
-        travel = VARIANTS[p.variant].pin_travel
         if r < -p.tol:
             return c.fail("gap_missed")
-        if travel - PUSHED_BAND[0] <= r <= travel + PUSHED_BAND[1]:  # on the pin, already pushed through
+        if pushed_through(p.variant, r):  # on the pin, already pushed through
             c.pin_pushed = True
         elif r > p.tol:
             return c.fail("pin_missed")
@@ -177,10 +188,6 @@ class GapSkill(_Step):
         self.pin_pushed = False
         super().__init__(params, _aimed(pin_pose(params.variant), params), Seat(self), "hca_gap", record=record)
 
-    def residual(self) -> float:
-        """First contact's depth past the expected pin top along the tool axis, m (sensed; > 0 deeper)."""
-        return float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else math.nan
-
     def resting_residual(self) -> float:
         """The seated tool's depth past the expected pin top along the tool axis now, m (sensed)."""
         return self.depth() if self.t_contact is not None else math.nan
@@ -191,7 +198,7 @@ class GapSkill(_Step):
     def result(self) -> dict:
         r = super().result()
         r["contact_residual"] = self.resting_residual()
-        r["first_contact_residual"] = self.residual()
+        r["first_contact_residual"] = self.first_residual()
         r["pin_found_pushed"] = self.pin_pushed
         return r
 
@@ -215,8 +222,7 @@ class Push(Leaf):
         c, p = self.ctx, self.ctx.params
         travel = VARIANTS[p.variant].pin_travel
         if self.stage == "push":
-            first = c.first_residual()
-            if travel - PUSHED_BAND[0] <= first <= travel + PUSHED_BAND[1]:  # met the pin already down
+            if pushed_through(p.variant, c.first_residual()):  # met the pin already down
                 c.found_pushed = True
                 return SUCCESS
             d = c.descent()
@@ -266,10 +272,6 @@ class PinSkill(_Step):
         self.pushed = math.nan  # m, the push's descent when it reached min_travel
         self.touched = math.nan  # m, the check's depth: where the pin was felt again
         super().__init__(params, _aimed(pin_pose(params.variant), params), Push(self), "hca_pin", record=record)
-
-    def first_residual(self) -> float:
-        """First contact's depth past the expected pin top along the tool axis, m (sensed)."""
-        return float((self.p_contact0 - self.p_start) @ self.axis_in) if self.t_contact is not None else math.nan
 
     def readout(self) -> float:
         if self.found_pushed:

@@ -29,6 +29,7 @@ from sqlalchemy import func, select
 from core.control.task_energy import TaskEnergyError, split_task_energy
 from core.skills.registry import SkillInputError, get_skill, parse_params
 from core.tasks import hca
+from core.tasks.hca_steps import StepParams
 from core.tasks.knowledge import TaskKnowledge
 from core.tasks.operator import Answer
 from models.devices.hca import RACK_TOOLS, RANDOM_LATCH, RANDOM_XY, RANDOM_YAW, VARIANTS, DeviceConfig, randomise
@@ -45,7 +46,7 @@ TERMINAL = ("succeeded", "failed", "aborted")
 #: height, m (on the pin, the tail or the battery, not hovering above), and the aim's bounds (the
 #: step skills' aim_dx/aim_dy fields, core.tasks.hca_steps.StepParams), m
 GUIDED_HEIGHT_M = 0.010
-AIM_MAX_M = 0.015
+AIM_MAX_M = next(m.le for m in StepParams.model_fields["aim_dx"].metadata if getattr(m, "le", None) is not None)
 GUIDANCE_END_S = 3.0  # s the guidance run gets to end after "done"
 #: the scene key a tool's steps run in (their skills' scene, so a step's run does not reset it)
 SCENE_OF_TOOL = {"pusher": "hca", "lever": "hca_lever", "suction": "hca_battery"}
@@ -271,8 +272,7 @@ class TaskService:
             params.update(self._tool_aim(row))
         _check_step(skill, {**hca.base_params(row.current_step, row.variant), **params}, "params")
         with self._correction_ready:
-            self._correction = {"params": params, "operator": body.operator, "t": time.monotonic(),
-                                "guided": body.from_tool}
+            self._correction = {"params": params, "operator": body.operator, "t": time.monotonic()}
             self._correction_ready.notify_all()
         return self.get(task_run_id)
 
