@@ -58,7 +58,15 @@ LEARNING_ARMS = ("full", "no_probes")  # the others keep nothing from one fault 
 ARM_NAMES = {"retry": "(a) retry without context, ≤ 2 retries", "search": "(b) search only: zero shift + probes",
              "context": "(c) context only: classifier magnitude, no correction", "full": "(d) full loop",
              "no_probes": "(e) full loop without probes"}
-GRASP_MAX = 0.0003  # m per axis, the hard campaign's part offset in the gripper
+GRASP_MAX = 0.0003  # m per axis, the hard campaign's part offset in the gripper (random, per fault)
+#: m, tool x and y: the hard campaign's systematic part offset in the gripper — the batch's pegs
+#: come from a magazine mounted off its taught place, so every grasp holds the peg the same
+#: 1.8 mm off the gripper's centre (plus the random ±GRASP_MAX). Nothing the context model was
+#: trained on has it (its data set's grasps are centred), so its magnitude says where the board
+#: is, not where the peg must go; a person guiding the peg into the hole corrects it without
+#: knowing it. This is the cell's error that only the operator's corrections carry (issue 20:
+#: "faults whose fix is not the classifier's magnitude"): what the knowledge base must learn.
+GRASP_BIAS = (0.0010, -0.0015)
 MINOR_MAX = 0.001  # m, the hard campaign's offset along the other axis
 HTTP_TIMEOUT = 60.0  # s: a loaded 2-core machine answers a 10 s telemetry read slowly
 
@@ -101,16 +109,16 @@ def simple_faults(n: int, seed: int = 0) -> list[dict]:
     return out
 
 
-def hard_faults(n: int, seed: int = 0) -> list[dict]:
+def hard_faults(n: int, seed: int = 0, bias: bool = True) -> list[dict]:
     """Issue 20's campaign: the main axis 1–10 mm (continuous), either sign, the other axis
-    ±MINOR_MAX, the part offset in the gripper ±GRASP_MAX per axis (m)."""
+    ±MINOR_MAX, the part offset in the gripper GRASP_BIAS (``bias``) ± GRASP_MAX per axis (m)."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
         main = rng.uniform(0.001, 0.010) * (1 if rng.random() < 0.5 else -1)
         minor = rng.uniform(-MINOR_MAX, MINOR_MAX)
         dx, dy = (main, minor) if rng.random() < 0.5 else (minor, main)
-        g = rng.uniform(-GRASP_MAX, GRASP_MAX, 2)
+        g = rng.uniform(-GRASP_MAX, GRASP_MAX, 2) + (np.asarray(GRASP_BIAS) if bias else 0.0)
         out.append({"dx": round(dx, 6), "dy": round(dy, 6), "grasp_dx": round(float(g[0]), 6), "grasp_dy": round(float(g[1]), 6)})
     return out
 
@@ -341,7 +349,8 @@ def lwr_study(srv, rows: list[dict]) -> dict:
             res = ex.resolution or {}
             _, R, _ = exception_pose(ex)
         ids = res.get("correction_ids") or []
-        demos = {d.correction_id: replace(d, stop_offset_base=stop(d.exception_id)) for d in kb.demonstrations(ctx.level2)}
+        demos = {d.correction_id: d if d.stop_offset_base is not None else replace(d, stop_offset_base=stop(d.exception_id))
+                 for d in kb.demonstrations(ctx.level2)}
         avail = [demos[i] for i in ids if i in demos]
         if not avail or any(d.stop_offset_base is None for d in avail):
             continue

@@ -166,3 +166,40 @@ def test_sigkill_while_recording_keeps_every_committed_chunk(kb_url, tmp_path):
     assert len(kb2.samples(rid)) == info.n_samples == 20 * n_chunks  # and only whole chunks
     np.testing.assert_array_equal(kb2.samples(done).data, done_samples.data)  # the finished one intact
     assert kb2.correction(done).status == "finished"
+
+
+def test_a_correction_keeps_its_stop_offset_and_an_older_base_gains_the_column(kb_url):
+    """A correction's context stores where its exception stopped the tool relative to the target
+    its magnitude was measured against, so a strategy needs no exception record of the cell that
+    recorded it (strategy_for's lookup serves only rows stored without one); a knowledge base
+    made before the column existed opens and gains it (only on SQLite here: the PostgreSQL base
+    is shared by the tests and made by this version)."""
+    kb = KnowledgeBase(kb_url)
+    cid = kb.add_context(context(-0.004), exception_id=987654, skill="insertion", stop_offset_base=np.array([-0.002, 0.0005, 0.0]))
+    rid = kb.start_correction(cid, operator="tester")
+    for ch in chunks(correction(-0.002)):
+        kb.append_chunk(rid, ch)
+    kb.finish(rid)
+    looked_up = []
+    d = next(d for d in kb.demonstrations("x-") if d.correction_id == rid)
+    np.testing.assert_allclose(d.stop_offset_base, [-0.002, 0.0005, 0.0])
+    st = kb.strategy_for(context(-0.004), stop_offset=lambda e: looked_up.append(e) or np.zeros(3))
+    assert st is not None and 987654 not in looked_up
+    kb.close()
+
+
+def test_a_knowledge_base_from_before_the_stop_offset_opens_and_gains_it(tmp_path):
+    import sqlite3
+    path = tmp_path / "old_kb.db"
+    with sqlite3.connect(path) as c:  # kb_contexts as the version before made it
+        c.execute("CREATE TABLE kb_contexts (id INTEGER PRIMARY KEY, exception_id INTEGER, skill VARCHAR(64), "
+                  "label VARCHAR(128), level2 VARCHAR(64), magnitude_m FLOAT, ft_features JSON, confidences JSON, "
+                  "novel BOOLEAN, created_at DATETIME)")
+        c.execute("INSERT INTO kb_contexts (exception_id, skill, label, level2, magnitude_m, ft_features, confidences, "
+                  "novel) VALUES (9, 'insertion', 'x / x- / x-4', 'x-', 0.004, '[]', '[]', 0)")
+    kb = KnowledgeBase(f"sqlite:///{path}")
+    assert kb.context(1).label == "x / x- / x-4"
+    cid = kb.add_context(context(-0.005), stop_offset_base=np.array([0.001, 0.0, 0.0]))
+    assert cid == 2
+    kb.close()
+    KnowledgeBase(f"sqlite:///{path}").close()  # a second start finds nothing to add

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from exception_loop_util import (FINAL, describe_exceptions, first_exception, insertion_at, loop_settings, resolved_alone, wait_status)
 
+from core.exceptions.correction import summarise
 from server.operator import SimulatedOperator
 from server.testing import LiveServer
 
@@ -168,6 +169,15 @@ def _strategy_fails_then_operator(srv):
         # the operator takes over: the rail of the last attempt runs through its spiral, which
         # the retrace passes as one corner (core.control.retrace.RetraceParams.tangle_spacing)
         _operator_resolves(srv, c, rid, last, seed=5)
+        # the correction answers the run's first exception: filed under its context (the last
+        # one was classified from a resumed, searching approach), its end measured from the first
+        # attempt's target — where the −2 mm hole is, within the operator's judgement and the
+        # resumed search (1.2 mm)
+        cid = c.get(f"/api/exceptions/{last['id']}").json()["resolution"]["correction_id"]
+        assert c.get(f"/api/corrections/{cid}").json()["label"] == first["label_path"]
+        demo = next(d for d in srv.service.kb.demonstrations("x-") if d.correction_id == cid)
+        end = demo.stop_offset_base + summarise(demo.samples).p_end_rel_base
+        assert end[:2] == pytest.approx([-0.002, 0.0], abs=1.3e-3), end
 
 
 def test_a_resumed_attempt_that_jams_in_the_hole_is_retried_alone_then_handed_over(srv):

@@ -33,7 +33,7 @@ from core.exceptions.correction import (MAX_CHUNK_S, MIN_DURATION_S, MIN_RATE_HZ
 from core.exceptions.knowledge_tables import (ChunkRow, ContextRow, CorrectionRow, KBBase, UseRow, sqlite_pragmas,
                                               sqlite_pragmas_manual_begin, utcnow)
 from core.exceptions.strategy import Demonstration, ExceptionContext, LWRParams, Strategy, propose
-from core.sqlstore import as_utc
+from core.sqlstore import add_missing_columns, as_utc
 
 DEFAULT_URL = "sqlite:///reconcell.db"
 OUTCOMES = ("pending", "succeeded", "failed")
@@ -134,6 +134,11 @@ class KnowledgeBase:
                 KBBase.metadata.create_all(self._write_engine)
             except (IntegrityError, ProgrammingError):  # another cell created them at that moment
                 KBBase.metadata.create_all(self._write_engine)
+            try:  # an older knowledge base lacks the columns added since (the plain engine: the
+                # write engine's BEGIN IMMEDIATE would lock against the inspector's own connection)
+                add_missing_columns(self.engine, KBBase.metadata.sorted_tables)
+            except (IntegrityError, ProgrammingError):  # another cell added one at that moment
+                add_missing_columns(self.engine, KBBase.metadata.sorted_tables)
         except (OperationalError, InterfaceError) as e:
             raise DatabaseUnavailable(f"cannot open the knowledge base at {url}: "
                                       f"{str(e.orig).strip().splitlines()[0] if e.orig else e}") from None
@@ -152,11 +157,14 @@ class KnowledgeBase:
 
     # ---- contexts -----------------------------------------------------------------------------
     def add_context(self, ctx: ExceptionContext, exception_id: int | None = None,
-                    skill: str | None = None) -> int:
+                    skill: str | None = None, stop_offset_base: np.ndarray | None = None) -> int:
+        """``stop_offset_base`` (3,) m: for a correction's context, where the corrected exception
+        stopped the tool relative to the target ``ctx`` was measured against (ContextRow)."""
+        off = None if stop_offset_base is None else [float(v) for v in np.asarray(stop_offset_base, float).reshape(3)]
         with self._write() as s:
             row = ContextRow(exception_id=exception_id, skill=skill, label=ctx.label, level2=ctx.level2,
                              magnitude_m=float(ctx.magnitude_m), ft_features=ctx.ft_features.tolist(),
-                             confidences=list(ctx.confidences), novel=bool(ctx.novel))
+                             confidences=list(ctx.confidences), novel=bool(ctx.novel), stop_offset_base=off)
             s.add(row)
             s.flush()
             return row.id
@@ -286,6 +294,7 @@ class KnowledgeBase:
                                     .order_by(ChunkRow.correction_id, ChunkRow.seq)):
                 blobs[cid].append(CorrectionSamples.from_bytes(b))
             return [Demonstration(c.id, _context(x), CorrectionSamples.concat(blobs[c.id]),
+                                  stop_offset_base=None if x.stop_offset_base is None else np.array(x.stop_offset_base, float),
                                   exception_id=x.exception_id) for c, x in rows]
 
     def strategy_for(self, ctx: ExceptionContext, params: LWRParams | None = None,
@@ -293,12 +302,14 @@ class KnowledgeBase:
         """The LWR strategy from the related corrections, or None (ask the operator).
         ``stop_offset(exception_id)``: where that exception stopped the tool relative to its
         attempt's target (base, m; the cell's exception record holds it), so that the strategy's
-        end is interpolated in the fault's frame."""
+        end is interpolated in the fault's frame — for the corrections stored without their own
+        (ContextRow.stop_offset_base)."""
         if ctx.novel:
             return None
         demos = self.demonstrations(ctx.level2)
         if stop_offset is not None:
-            demos = [replace(d, stop_offset_base=stop_offset(d.exception_id)) for d in demos]
+            demos = [d if d.stop_offset_base is not None else replace(d, stop_offset_base=stop_offset(d.exception_id))
+                     for d in demos]
         return propose(ctx, demos, params or self.lwr)
 
     # ---- uses and outcomes --------------------------------------------------------------------

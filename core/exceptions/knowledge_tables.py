@@ -31,6 +31,11 @@ class ContextRow(KBBase):
     confidences: Mapped[list] = mapped_column(JSON)
     novel: Mapped[bool] = mapped_column(Boolean)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    #: a correction's context: where its exception stopped the tool relative to the target of the
+    #: run's first attempt (base, m, [x, y, z]) — the frame its context's magnitude was measured
+    #: in; stored with it so that a cell sharing the knowledge base needs no exception record
+    #: of the cell that recorded it. None: not known (older rows; the cell's record is looked up)
+    stop_offset_base: Mapped[list | None] = mapped_column(JSON, nullable=True)
 
 
 class CorrectionRow(KBBase):

@@ -94,8 +94,21 @@ class CorrectionService:
             if len(path) < 2 or float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) < 1e-3:
                 raise conflict(f"the skill of run {ep.run_id} moved the tool less than 1 mm before the exception: "
                                f"there is no path to retrace; abort the run", status=row.status)
-            p_exc, R_exc, _ = exception_pose(row)
-            ctx_id = self.kb.add_context(context_of(row), exception_id=exc_id, skill=row.skill)
+            p_exc, R_exc, p_target = exception_pose(row)
+            # the context the correction answers is the run's first exception's: a later one
+            # (a strategy's resumed attempt that failed) was classified from a resumed, searching
+            # approach the classifier never saw in training — measured in the 12-fault campaign
+            # (issue 20): 5 of 6 such corrections were filed under a wrong axis or sign (y+7.2 mm
+            # as x-3), and the strategies they fed ended 1.9 mm RMS off along the axis. Its stop is stored
+            # relative to that first attempt's target, the frame the context's magnitude is in.
+            ctx_row, target = row, p_target
+            if ep.first_exception_id not in (None, exc_id):
+                with self.db.read() as s:
+                    ctx_row = s.get(ExceptionRow, ep.first_exception_id) or row
+                if ctx_row is not row and ep.p_first_target_base is not None:
+                    target = ep.p_first_target_base
+            ctx_id = self.kb.add_context(context_of(ctx_row), exception_id=exc_id, skill=row.skill,
+                                         stop_offset_base=p_exc - target)
             cid = self.kb.start_correction(ctx_id, operator=operator, note=note)
             t0 = self.door.sim_time()
             try:

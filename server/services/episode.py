@@ -67,6 +67,11 @@ class Episode:
     t_exception_wall: float = 0.0  # time.perf_counter() when the loop took the exception
     p_task_base: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the failed attempt's target
     p_nominal_base: np.ndarray | None = None  # the run's unshifted target (its first attempt's, less its shift)
+    #: the run's first exception and its attempt's target (base, m): a correction of a later
+    #: exception (after a strategy failed) is filed under the first one's context, measured
+    #: against that target (server.services.corrections.CorrectionService.start)
+    first_exception_id: int | None = None
+    p_first_target_base: np.ndarray | None = None
     jam_depths: list = field(default_factory=list)  # m: how far down the hole each jam of this run stopped
 
 

@@ -175,6 +175,8 @@ class StrategyService:
         if ep.p_nominal_base is None:
             params = run.params or {}
             ep.p_nominal_base = ep.p_task_base - [params.get("target_dx", 0.0), params.get("target_dy", 0.0), 0.0]
+        if ep.first_exception_id is None:
+            ep.first_exception_id, ep.p_first_target_base = exc_id, ep.p_task_base.copy()
         ev["t_start"] = ep.t_run_start  # if the run ends here, its record spans every program
         if ep.exceptions > MAX_EXCEPTIONS:
             return self._give_up(ep, exc, ev)
