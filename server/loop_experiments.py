@@ -58,16 +58,18 @@ LEARNING_ARMS = ("full", "no_probes")  # the others keep nothing from one fault 
 ARM_NAMES = {"retry": "(a) retry without context, ≤ 2 retries", "search": "(b) search only: zero shift + probes",
              "context": "(c) context only: classifier magnitude, no correction", "full": "(d) full loop",
              "no_probes": "(e) full loop without probes"}
-GRASP_MAX = 0.0003  # m per axis, the hard campaign's part offset in the gripper (random, per fault)
-#: m, tool x and y: the hard campaign's systematic part offset in the gripper — the batch's pegs
-#: come from a magazine mounted off its taught place, so every grasp holds the peg the same
-#: 1.8 mm off the gripper's centre (plus the random ±GRASP_MAX). Nothing the context model was
-#: trained on has it (its data set's grasps are centred), so its magnitude says where the board
-#: is, not where the peg must go; a person guiding the peg into the hole corrects it without
-#: knowing it. This is the cell's error that only the operator's corrections carry (issue 20:
-#: "faults whose fix is not the classifier's magnitude"): what the knowledge base must learn.
-GRASP_BIAS = (0.0010, -0.0015)
-MINOR_MAX = 0.001  # m, the hard campaign's offset along the other axis
+GRASP_MAX = 0.0003  # m per axis, the hard campaign's random part offset in the gripper (per fault)
+MINOR_MAX = 0.001  # m, the hard campaign's board offset along the other axis (per fault)
+#: m, tool x and y: a systematic part offset in the gripper (a magazine mounted off its taught
+#: place: every grasp off the same way) for ``hard_faults(bias=True)``; (0, 0) in the campaign.
+#: A bias large enough to beat the resumed search (1.2 mm) is one the context model does not
+#: label: measured live (2026-12-24, x and y faults of 2–9 mm, board ±0.3 mm across): with the
+#: part 1.5 mm along tool x, 8 of 12 were flagged novel and 4 of the 6 x faults labelled 'y / y+ / y+1'; 1.5 mm along
+#: tool +y labelled x+6 right, 1.5 mm along −y labelled it x−1; 1.2 mm along +y with the board
+#: ±1 mm across labelled x+6.73 as x−1 and x+8.72 as y+1. The model's data set has offsets along
+#: one axis and centred grasps only (issue 19), so such a batch goes to the operator as novel or
+#: misfiled in every arm alike: it cannot show what the knowledge base adds.
+GRASP_BIAS = (0.0, 0.0)
 HTTP_TIMEOUT = 60.0  # s: a loaded 2-core machine answers a 10 s telemetry read slowly
 
 
@@ -109,7 +111,7 @@ def simple_faults(n: int, seed: int = 0) -> list[dict]:
     return out
 
 
-def hard_faults(n: int, seed: int = 0, bias: bool = True) -> list[dict]:
+def hard_faults(n: int, seed: int = 0, bias: bool = False) -> list[dict]:
     """Issue 20's campaign: the main axis 1–10 mm (continuous), either sign, the other axis
     ±MINOR_MAX, the part offset in the gripper GRASP_BIAS (``bias``) ± GRASP_MAX per axis (m)."""
     rng = np.random.default_rng(seed)
@@ -268,7 +270,9 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
     path = out_dir / "exception-campaign.json"
     prev = json.loads(path.read_text()) if path.exists() else {}
     same = prev.get("n") == n and prev.get("hard") == hard and "arms" in prev
-    out = prev if same else {"n": n, "hard": hard, "seed": 0, "arms": {}}
+    fault_model = {"minor_max_m": MINOR_MAX, "grasp_max_m": GRASP_MAX, "grasp_bias_m": list(GRASP_BIAS)} if hard else None
+    same = same and prev.get("fault_model") == fault_model
+    out = prev if same else {"n": n, "hard": hard, "seed": 0, "fault_model": fault_model, "arms": {}}
     for arm in arms:
         key = f"{arm}/{profile}"
         learning = arm in LEARNING_ARMS
@@ -306,7 +310,8 @@ def _run_arm(arm: str, profile: str, faults: list[dict], learning: bool, last: i
         op.close()
         kb = c.get("/api/strategies").json()
         try:
-            study = lwr_study(srv, rows) if learning else None
+            study = lwr_study(srv.service.kb, srv.service.db, srv.service.strategies._stop_offset, rows) \
+                if learning else None
         except Exception as e:  # the arm's rows stand without it; the error goes into the report
             study = {"error": repr(e)}
     res = summarise(rows)
@@ -332,13 +337,20 @@ def summarise(rows: list[dict]) -> dict:
             "mean_attempts": float(np.mean([r["attempts"] for r in exc])) if exc else float("nan")}
 
 
-def lwr_study(srv, rows: list[dict]) -> dict:
+#: the study's predictors: name → (what, LWRParams overrides or None for the classifier alone)
+PREDICTORS = {"all": "LWR over all the class's corrections (the loop's)",
+              "context": "the classifier alone: sign · magnitude along, 0 across (baseline c's aim)",
+              "nearest": "the nearest single correction", "latest": "the latest single correction",
+              "lwr_1": "LWR, latest 1", "lwr_2": "LWR, latest 2", "lwr_4": "LWR, latest 4", "lwr_8": "LWR, latest 8"}
+
+
+def lwr_study(kb, db, stop, rows: list[dict]) -> dict:
     """For every fault whose first exception a strategy answered: the end (relative to the
     attempt's target, along the class's axis and across) that LWR over the latest k of the
     corrections it drew on (k = 1, 2, 4, 8, all), the nearest single one (in the kernel's
-    magnitude) and the latest single one predict, less the ground truth — the same queries."""
-    kb, db = srv.service.kb, srv.service.db
-    stop = srv.service.strategies._stop_offset
+    magnitude), the latest single one, and the classifier alone predict, less the ground truth — the same queries. ``kb``, ``db``: the arm's knowledge base
+    and store (a finished arm's files can be studied again); ``stop``: the exception-record
+    lookup of stop offsets for corrections stored without one."""
     per: dict[str, list] = {}
     for r in rows:
         if r["first_exception_id"] is None or (r["by"] or [None])[0] != "strategy":
@@ -358,14 +370,18 @@ def lwr_study(srv, rows: list[dict]) -> dict:
         axis = 0 if ctx.level2[0] == "x" else 1
 
         def err(ds):
-            st = propose(ctx, ds)
+            st = propose(ctx, ds, kb.lwr)
             if st is None or st.end_rel_target_base is None:
                 return None
             e = np.asarray(st.end_rel_target_base[:2]) - truth
             return [float(e[axis]), float(e[1 - axis])]
+        sign = 1.0 if ctx.level2[1] == "+" else -1.0
+        alone = np.zeros(2)
+        alone[axis] = sign * ctx.magnitude_m
         nearest = min(avail, key=lambda d: abs(d.context.magnitude_m - ctx.magnitude_m))
         entry = {"fault": r["fault"], "n_available": len(avail), "nearest": err([nearest]), "latest": err([avail[-1]]),
-                 "all": err(avail)}
+                 "all": err(avail),
+                 "context": [float((alone - truth)[axis]), float((alone - truth)[1 - axis])]}
         for k in (1, 2, 4, 8):
             entry[f"lwr_{k}"] = err(avail[-k:]) if len(avail) >= k else None
         per.setdefault(ctx.level2, []).append(entry)
@@ -374,14 +390,18 @@ def lwr_study(srv, rows: list[dict]) -> dict:
     def rms(key, comp=0, sel=None):
         v = [e[key][comp] for e in (sel if sel is not None else flat) if e.get(key) is not None]
         return (round(float(np.sqrt(np.mean(np.square(v)))) * 1e3, 3), len(v)) if v else (None, 0)
+
+    def within(key, sel=None):  # the resumed search's reach: both components inside its 1.2 mm spiral
+        v = [np.hypot(*e[key]) <= 0.0012 for e in (sel if sel is not None else flat) if e.get(key) is not None]
+        return round(float(np.mean(v)), 3) if v else None
     table = {}
-    for key in ("nearest", "latest", "all", "lwr_1", "lwr_2", "lwr_4", "lwr_8"):
+    for key in PREDICTORS:
         (a, n), (b, _) = rms(key, 0), rms(key, 1)
-        table[key] = {"rms_along_mm": a, "rms_across_mm": b, "n": n}
+        table[key] = {"rms_along_mm": a, "rms_across_mm": b, "n": n, "within_search": within(key)}
     # the same queries for all: those with at least 8 corrections available
     deep = [e for e in flat if e["n_available"] >= 8]
-    same = {key: {"rms_along_mm": rms(key, 0, deep)[0], "rms_across_mm": rms(key, 1, deep)[0], "n": len(deep)}
-            for key in ("nearest", "latest", "all", "lwr_1", "lwr_2", "lwr_4", "lwr_8")}
+    same = {key: {"rms_along_mm": rms(key, 0, deep)[0], "rms_across_mm": rms(key, 1, deep)[0], "n": len(deep),
+                  "within_search": within(key, deep)} for key in PREDICTORS}
     return {"per_class": per, "rms": table, "rms_same_queries_8plus": same}
 
 
@@ -468,8 +488,15 @@ def _pct(x) -> str:
 def _campaign_md(out: dict) -> str:
     arms = out.get("arms", {})
     n = out["n"]
-    what = (f"{n} faults (seed 0): board offset 1–10 mm along x or y, either sign, with ±{MINOR_MAX * 1e3:.0f} mm "
-            f"along the other axis, and the part shifted in the gripper by ±{GRASP_MAX * 1e3:.1f} mm per axis; object A. "
+    fm = out.get("fault_model") or {}
+    bias = fm.get("grasp_bias_m")
+    what = (f"{n} faults (seed 0): board offset 1–10 mm along x or y, either sign, with ±{fm.get('minor_max_m', MINOR_MAX) * 1e3:.1f} mm "
+            f"along the other axis; the part offset in the gripper "
+            + (f"by a systematic ({bias[0] * 1e3:+.1f}, {bias[1] * 1e3:+.1f}) mm in tool x, y (the batch's pegs from a "
+               f"magazine off its taught place: base −y here, across the fault's axis for x faults, along it for y "
+               f"faults; the context model never saw it, a person corrects it unknowingly; its size is bounded by what "
+               f"the model still labels: server/loop_experiments.py GRASP_BIAS) " if bias and any(bias) else "")
+            + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; object A. "
             f"Not injected: fixture yaw (the fault API moves fixtures in x and y only); objects other than A (the "
             f"shipped context model covers A only)." if out.get("hard") else
             f"{n} faults (seed 0): board offset x or y, 1–10 mm, either sign.")
@@ -568,15 +595,15 @@ def _study_md(st: dict) -> str:
         return f"The study of the knowledge base did not run: {st.get('error')}"
     lines = ["The same queries answered by each predictor (every strategy use; its class's corrections at that "
              "time): RMS of the predicted end less the ground truth, mm.", "",
-             "| predictor | along the axis, all uses | across, all uses | uses | along, uses with ≥ 8 corrections | "
-             "across, ≥ 8 | uses ≥ 8 |", "|---|---|---|---|---|---|---|"]
-    names = {"all": "LWR over all the class's corrections (the loop's)", "nearest": "the nearest single correction",
-             "latest": "the latest single correction", "lwr_1": "LWR, latest 1", "lwr_2": "LWR, latest 2",
-             "lwr_4": "LWR, latest 4", "lwr_8": "LWR, latest 8"}
+             "| predictor | along the axis, all uses | across, all uses | within the search's 1.2 mm | uses | "
+             "along, uses with ≥ 8 corrections | across, ≥ 8 | uses ≥ 8 |", "|---|---|---|---|---|---|---|---|"]
+    names = PREDICTORS
     for k, name in names.items():
-        a, b = st["rms"][k], st["rms_same_queries_8plus"][k]
-        lines.append(f"| {name} | {a['rms_along_mm']} | {a['rms_across_mm']} | {a['n']} | {b['rms_along_mm']} | "
-                     f"{b['rms_across_mm']} | {b['n']} |")
+        a, b = st["rms"].get(k), st["rms_same_queries_8plus"].get(k)
+        if a is None or b is None:  # a study from before this predictor
+            continue
+        lines.append(f"| {name} | {a['rms_along_mm']} | {a['rms_across_mm']} | {_pct(a.get('within_search'))} | {a['n']} | "
+                     f"{b['rms_along_mm']} | {b['rms_across_mm']} | {b['n']} |")
     return "\n".join(lines)
 
 

@@ -133,6 +133,28 @@ def test_operator_report_bad_inputs_and_abort(srv):
         assert c.get(f"/api/exceptions/{eid}").json()["resolution"]["waiting_because"].startswith("correction")
 
 
+def test_a_strategy_that_misses_tries_the_classifiers_own_aim_next(srv):
+    """The −2 mm fault and the wrong strategy of the next test (the magnitude prior off: it aims
+    ≈ −6 mm), with the classifier's own aim on (the default, CLASSIFIER_AIM_MIN): the attempt at
+    the strategy's end misses, the next one aims where the classifier alone would (its magnitude,
+    ≈ −2 mm: 4 mm from the strategy's end, along x) and finds the hole — no operator."""
+    from core.exceptions.strategy import LWRParams
+    kb = srv.service.kb
+    kb.lwr = LWRParams(magnitude_prior=False)
+    try:
+        with srv.client() as c:
+            rid = insertion_at(c, -0.002, 0.0)
+            r = wait_status(c, rid, FINAL, timeout=400)
+            assert r["status"] == "succeeded", describe_exceptions(c, r)
+            first, second, *_ = (c.get(f"/api/exceptions/{e}").json() for e in r["exception_ids"])
+            assert first["resolution"]["by"] == "strategy", describe_exceptions(c, r)
+            assert second["resolution"]["search_probe_of"] == first["id"]
+            off = second["resolution"]["probe_offset_m"]
+            assert off[0] == pytest.approx(0.004, abs=1.2e-3) and abs(off[1]) < 1e-3, off
+    finally:
+        kb.lwr = LWRParams()
+
+
 def test_a_strategy_that_fails_hands_over_to_the_operator(srv):
     """After the −6 mm correction (first test), a −2 mm fault is related (x−); with the knowledge
     base's magnitude prior off (LWRParams.magnitude_prior: a strategy wrong as one from a single
@@ -143,10 +165,12 @@ def test_a_strategy_that_fails_hands_over_to_the_operator(srv):
     from core.exceptions.strategy import LWRParams
     kb = srv.service.kb
     kb.lwr = LWRParams(magnitude_prior=False)
+    srv.service.strategies.classifier_aim = False  # the classifier's own −2 mm would find the hole
     try:
         _strategy_fails_then_operator(srv)
     finally:
         kb.lwr = LWRParams()
+        srv.service.strategies.classifier_aim = True
 
 
 def _strategy_fails_then_operator(srv):

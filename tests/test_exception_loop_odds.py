@@ -70,3 +70,40 @@ def test_a_slope_on_the_residual_extrapolates_noise_with_two_demonstrations():
     rng = np.random.default_rng(7)  # the same draws
     slope = np.array([_draw(rng, 2, LWRParams(residual_slope=True))[0] for _ in range(N_DRAWS)])
     assert np.sqrt((mean ** 2).mean()) < 0.8 * np.sqrt((slope ** 2).mean())
+
+
+#: the end within the spiral, LWR then the classifier's own aim (server.services.strategies
+#: CLASSIFIER_AIM_MIN), 2 demonstrations, 400 draws, 2026-12-24: without a systematic error
+#: 0.980 (the classifier alone 0.993); with the classifier 1.5 mm off along the axis 0.955 (alone 0.278).
+#: Measured with the person's judgement error across the axis too (within 1.2 mm in x and y); the
+#: test judges the end along the axis only, so its rates are at least these
+MEASURED_SECOND_AIM = {0.0: (0.980, 0.993), 0.0015: (0.955, 0.278)}
+
+
+@pytest.mark.parametrize("bias", sorted(MEASURED_SECOND_AIM))
+def test_the_classifiers_aim_after_the_strategys_keeps_both_cases(bias):
+    """Whether the class has a systematic error (here the classifier's magnitude ``bias`` too
+    large, which only the corrections carry) is not known in advance: the loop aims at LWR's end
+    and, if that misses, at the classifier's own. Over fresh draws it keeps the classifier's rate
+    where there is no systematic error and LWR's where there is, each at its measured rate (binomial
+    bound as above) — the classifier alone falls to ~0.3 with the error."""
+    from server.services.strategies import CLASSIFIER_AIM_MIN
+    rng = np.random.default_rng(500)
+    both = alone_hits = 0
+    for _ in range(N_DRAWS):
+        demos = []
+        for i in range(2):
+            off = -rng.uniform(0.003, 0.008)
+            c = ExceptionContext(("x", "x-", "x-5"), abs(off) + bias + rng.normal(0, SIGMA_MAG), context(off).ft_features)
+            demos.append(Demonstration(i + 1, c, correction(off + rng.normal(0, SIGMA_JUDGE), rate_hz=50.0),
+                                       stop_offset_base=np.zeros(3)))
+        q = -rng.uniform(0.003, 0.008)
+        qc = ExceptionContext(("x", "x-", "x-5"), abs(q) + bias + rng.normal(0, SIGMA_MAG), context(q).ft_features)
+        lwr = propose(qc, demos).end_rel_target_base[0]
+        alone = -qc.magnitude_m
+        hit_alone = abs(alone - q) < SEARCH
+        alone_hits += hit_alone
+        both += abs(lwr - q) < SEARCH or (abs(lwr - alone) > CLASSIFIER_AIM_MIN and hit_alone)
+    want, want_alone = MEASURED_SECOND_AIM[bias]
+    assert both >= binom.ppf(1e-4, N_DRAWS, want), (both, want)
+    assert abs(alone_hits / N_DRAWS - want_alone) < 0.1, alone_hits

@@ -58,7 +58,7 @@ class Episode:
     use_id: int | None = None  # the strategy use whose outcome the resumed skill decides
     strategy_shift: np.ndarray | None = None
     strategy_end: np.ndarray | None = None  # (3,) m, base: where the strategy's replay aims the tool
-    probes: list = field(default_factory=list)  # the strategy's search: (axis index, offset m) still to try
+    probes: list = field(default_factory=list)  # the strategy's search still to try: (dx, dy) m from its end, base
     next_aim: np.ndarray | None = None  # (3,) m, base: where the skill resumes once the replay ends
     #: the exception the running replay answers: a probe's own stop (its resumed shift is filed
     #: there); None: the run's current exception (the strategy's replay)

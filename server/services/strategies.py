@@ -57,6 +57,22 @@ JAM_DEPTH = 0.005
 JAM_REPEAT_TOL = 0.002
 PROBE_LIFT = 0.012  # m: a probe's replay ends this far above the stop at least
 PROBE_MOVE_S = 1.5  # s: a probe's replay (lift ≈ 10 mm, ≈ 2 mm across, down onto the approach)
+#: m: where the knowledge base's strategy and the classifier's own aim (sign · magnitude along the
+#: class's axis, 0 across) end farther apart than this, a resumed attempt that misses at the
+#: strategy's end tries the classifier's aim next, before the probes along the axis. Half the
+#: resumed spiral's 1.2 mm: nearer, that spiral already covered it. Why both: the corrections'
+#: mean residual is the class's systematic error plus the people's and the classifier's noise,
+#: and whether there is a systematic error is not known in advance. Measured on synthetic
+#: corrections (the odds test's model: expert judgement σ 0.5 mm, magnitude σ 0.45 mm; 400 draws
+#: each, 2026-12-24), the end within the spiral from 1 / 2 / 4 / 8 demonstrations — no systematic
+#: error: classifier 0.995, LWR 0.760 / 0.902 / 0.963 / 0.983, LWR then the classifier's aim
+#: 0.985 / 0.980 / 0.980 / 0.983; the classifier 1.5 mm off along the axis: classifier 0.25,
+#: LWR 0.760 / 0.902 / 0.963 / 0.983, LWR then classifier 0.823 / 0.955 / 0.975 / 0.988. (A gate
+#: that applies the residual only where it exceeds 2 σ/√n was measured too: 0.953 without and
+#: 0.555 with the 1.5 mm error from one demonstration — it gives up what learning is for.) In the
+#: 50-fault hard campaign (no systematic error; 28 strategy uses, the same queries): LWR's end
+#: within 1.2 mm 79 %, the classifier's 82 %, the nearest single correction's 61 %.
+CLASSIFIER_AIM_MIN = 0.0006
 #: how the loop answers an exception it knows (PUT /api/strategies/policy): ``full`` the knowledge
 #: base's LWR strategy and the probes; the baselines of the exception campaign (issue 20, the same
 #: faults): ``no_probes`` the full loop without the probes; ``context`` the classifier's signed
@@ -92,6 +108,13 @@ def exception_pose(row: ExceptionRow, record: dict | None = None) -> tuple[np.nd
             np.asarray(arrays.get("p_task_base", p), float).reshape(3))
 
 
+def _along(axis: int, offset: float) -> np.ndarray:
+    """A probe's offset (base x, y, m) from the strategy's end: ``offset`` along ``axis``."""
+    out = np.zeros(2)
+    out[axis] = float(offset)
+    return out
+
+
 class StrategyService:
     def __init__(self, door, db, kb, episodes: Episodes):
         self.door, self.db, self.kb, self.eps = door, db, kb, episodes
@@ -99,6 +122,9 @@ class StrategyService:
         #: the knowledge base several demonstrations of a class, A.4 §4.3: −6 and −4 mm)
         self.autonomous = True
         self.policy = "full"  # POLICIES
+        #: the full loop's search tries the classifier's own aim after the strategy's end
+        #: (CLASSIFIER_AIM_MIN); False: the probes along the axis only
+        self.classifier_aim = True
         self._retries: dict[int, int] = {}  # run id → retries used (policy "retry")
 
     # ---- the monitor's hooks ------------------------------------------------------------------
@@ -204,15 +230,19 @@ class StrategyService:
         search = spec.resume_search(run.params) if hasattr(spec, "resume_search") else None
         aim = search.aim if search is not None else (0.0, 0.0)
         axis = {"x": 0, "y": 1}.get(ctx.label_path[0])
-        ep.probes = [(axis, float(o)) for o in (search.probes.get(ctx.label_path[0], ()) if search else ())] \
+        ep.probes = [_along(axis, o) for o in (search.probes.get(ctx.label_path[0], ()) if search else ())] \
             if axis is not None else []
         if self.policy in ("no_probes", "retry"):
             ep.probes = []
         elif self.policy == "search" and search is not None:
-            ep.probes = [(k, float(o)) for k, a in enumerate("xy") for o in search.probes.get(a, ())]
+            ep.probes = [_along(k, o) for k, a in enumerate("xy") for o in search.probes.get(a, ())]
         try:
             traj = anchored_trajectory(st, p_exc, ep.p_task_base, aim)
             ep.strategy_end = ep.next_aim = p_exc + traj[-1]
+            if self.policy == "full" and self.classifier_aim and st.correction_ids:
+                second = self._classifier_aim(ctx, ep, aim)
+                if second is not None and np.linalg.norm(second - ep.strategy_end[:2]) > CLASSIFIER_AIM_MIN:
+                    ep.probes.insert(0, second - ep.strategy_end[:2])
             prog = functools.partial(StrategyReplay, st.u, traj, st.duration, p_exc)
             prog()  # built once here (≈ 0.1 ms) so that a strategy the replay refuses is caught here
             self.door.submit(self.door.commands.StartProgram(program=prog, run_id=run_id), "the strategy")
@@ -248,6 +278,18 @@ class StrategyService:
             end[k] = (1.0 if ctx.level2[1] == "+" else -1.0) * ctx.magnitude_m
         return direct_strategy(ctx.level2, end)
 
+    @staticmethod
+    def _classifier_aim(ctx, ep: Episode, aim) -> np.ndarray | None:
+        """Where the classifier alone would aim (base x, y, m): sign · magnitude along the class's
+        axis from this attempt's target, plus the resumed search's ``aim``; None for a class that
+        is not axis + sign."""
+        k = class_axis(ctx.level2)
+        if k is None:
+            return None
+        out = np.asarray(ep.p_task_base, float)[:2] + np.asarray(aim, float).reshape(2)
+        out[k] += (1.0 if ctx.level2[1] == "+" else -1.0) * ctx.magnitude_m
+        return out
+
     def _unplayable(self, ep: Episode, ctx, st, skill: str, why: str) -> bool:
         """The strategy could not be built or started: counted as a failed use of its class (so a
         poisoned demonstration gets flagged), and the run waits for the operator with the reason
@@ -282,15 +324,15 @@ class StrategyService:
 
     def _probe(self, ep: Episode, exc: ExceptionRow) -> None:
         """The resumed attempt stopped on its search again: the next point of the strategy's
-        search (core.skills.registry.ResumeSearch), along the fault's axis from where the first
-        replay aimed. A short replay lifts the tool to that replay's end height and moves it
+        search — the classifier's own aim (CLASSIFIER_AIM_MIN), then the probes along the fault's
+        axis (core.skills.registry.ResumeSearch) — offset from where the first replay aimed. A short replay lifts the tool to that replay's end height and moves it
         across (so the peg does not drag over the board, and the resumed attempt's executed path
         starts above the board, where an operator's retrace can take it back to), then the skill
         resumes aiming there. The stop stays filed with the run, marked as the strategy's probe."""
-        axis, off = ep.probes.pop(0)
+        off = np.asarray(ep.probes.pop(0), float)
         p_exc, _, ep.p_task_base = exception_pose(exc)  # this attempt's target: resume() shifts from it
         aim = np.asarray(ep.strategy_end, float).copy()
-        aim[axis] += off
+        aim[:2] += off
         # at least PROBE_LIFT above this stop: the resumed attempt's path starts there, and the
         # operator's retrace (10 mm up the path) must find that much path if the probes run out
         aim[2] = max(aim[2], p_exc[2] + PROBE_LIFT)
@@ -304,7 +346,7 @@ class StrategyService:
             run_id=ep.run_id), "the strategy's probe")
         set_states(self.door, self.db, ep, "resolving", "resolved",
                    {"by": "strategy", "use_id": ep.use_id, "search_probe_of": ep.exception_id,
-                    "probe_offset_m": [off if k == axis else 0.0 for k in range(2)],
+                    "probe_offset_m": off.tolist(),
                     "probe_aim_base": aim.tolist()}, exception_id=exc.id)
 
     def _retry(self, ep: Episode, exc: ExceptionRow, ev: dict) -> bool:
