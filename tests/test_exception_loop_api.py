@@ -9,7 +9,8 @@ import time
 
 import numpy as np
 import pytest
-from exception_loop_util import (FINAL, describe_exceptions, first_exception, insertion_at, loop_settings, resolved_alone, wait_status)
+from exception_loop_util import (FINAL, STRATEGY_TRIES, describe_exceptions, first_exception, handed_over, insertion_at,
+                                 loop_settings, resolved_alone, wait_status)
 
 from core.exceptions.correction import summarise
 from server.operator import SimulatedOperator
@@ -302,3 +303,44 @@ def test_an_unplayable_strategy_hands_over_with_its_reason_then_is_flagged_and_r
         res = c.get(f"/api/exceptions/{r['exception_id']}").json()["resolution"]
         assert "no related correction" in res["waiting_because"], res
         assert c.post(f"/api/runs/{rid}/abort").json()["status"] == "aborted"
+
+
+def _grasp_fault_run(c, grasp_dx: float, dy: float) -> int:
+    """The part held ``grasp_dx`` m off along the gripper's x, the board ``dy`` m off in y; starts
+    an insertion run (its id)."""
+    assert c.post("/api/faults", json={"kind": "reset", "task": "insertion_A"}).status_code == 201
+    assert c.post("/api/faults", json={"kind": "tool_fault", "dx": grasp_dx}).status_code == 201
+    r = c.post("/api/faults", json={"kind": "perturb_fixture", "fixture": "peg_board", "dx": 0.0, "dy": dy})
+    assert r.status_code == 201, r.text
+    r = c.post("/api/skills/insertion/runs", json={"params": {}})
+    assert r.status_code == 202, r.text
+    return r.json()["id"]
+
+
+def test_a_grasp_offset_batch_is_corrected_once_then_resolved_alone(srv):
+    """A batch of parts held 1.5 mm off along the gripper's x (base x, across the fault's axis),
+    the board 6 mm off in y: the classifier names y+ and about the magnitude, but its own aim
+    misses by the grasp offset, beyond the resumed search, and (measured live, 2026-12-24) it
+    flags such exceptions novel. The operator corrects the first; a repeat is resolved alone by
+    the strategy drawn on that correction — of a novel kind if the first was novel (a novel
+    context learns from novel ones only), within STRATEGY_TRIES runs."""
+    with srv.client() as c:
+        rid = _grasp_fault_run(c, 0.0015, 0.006)
+        r = wait_status(c, rid, ("awaiting_operator", *FINAL))
+        assert r["status"] == "awaiting_operator", describe_exceptions(c, r)
+        e = c.get(f"/api/exceptions/{r['exception_id']}").json()
+        assert e["label_path"].startswith("y / y+"), e["label_path"]
+        _operator_resolves(srv, c, rid, e, seed=1)
+        cid = c.get(f"/api/exceptions/{e['id']}").json()["resolution"]["correction_id"]
+        demo = next(d for d in srv.service.kb.demonstrations("y+") if d.correction_id == cid)
+        assert demo.context.novel == e["novel"]
+        for _ in range(STRATEGY_TRIES):
+            rid = _grasp_fault_run(c, 0.0015, 0.006)
+            r = wait_status(c, rid, ("awaiting_operator", *FINAL), timeout=300)
+            first = c.get(f"/api/exceptions/{r['exception_ids'][0]}").json()
+            assert first["resolution"].get("by") == "strategy", describe_exceptions(c, r)
+            assert cid in first["resolution"]["correction_ids"]
+            if r["status"] == "succeeded":
+                break
+            handed_over(c, r)
+        assert r["status"] == "succeeded", describe_exceptions(c, r)

@@ -56,7 +56,8 @@ def test_one_demonstration_is_reused_as_it_is():
 
 
 def test_no_strategy_for_novel_unrelated_or_far_contexts():
-    assert propose(context(-0.005, novel=True), _demos()) is None
+    assert propose(context(-0.005, novel=True), _demos()) is None  # only known kinds demonstrated
+    assert propose(ExceptionContext(("unclassified",), 0.0, novel=True), _demos()) is None
     assert propose(context(-0.005, label=("y", "y+", "y+5")), _demos()) is None
     assert propose(context(-0.005), []) is None
     assert propose(context(-0.030), _demos()) is None  # 24 mm beyond the nearest demonstration
@@ -186,3 +187,16 @@ def test_one_demonstration_aims_a_larger_fault_as_far_as_its_magnitude():
     st_y = propose(context(0.006, label=("y", "y+", "y+6")), [dy])
     assert st_y.end_rel_target_base[1] == pytest.approx(end_y := propose(context(0.003, label=("y", "y+", "y+3")), [dy])
                                                         .end_rel_target_base[1] + 0.003, abs=2e-5), end_y
+
+
+def test_a_novel_kind_is_learnt_from_its_own_demonstrations_only():
+    """A novel context draws on the corrections of novel contexts of its class — here the part
+    held 1.5 mm off across, which the classifier's magnitude does not include and the operator's
+    corrections do — and a known context never on those."""
+    novel = [Demonstration(7, context(-0.004, novel=True), correction(-0.004, dy=0.0015), stop_offset_base=np.zeros(3)),
+             Demonstration(8, context(-0.006, novel=True), correction(-0.006, dy=0.0015), stop_offset_base=np.zeros(3))]
+    st = propose(context(-0.005, novel=True), _demos() + novel)
+    assert st.correction_ids == (7, 8)
+    np.testing.assert_allclose(st.end_rel_target_base[:2], [-0.005, 0.0015], atol=1e-4)
+    assert propose(context(-0.005), _demos() + novel).correction_ids == (1, 2)
+    assert propose(context(-0.005), novel) is None

@@ -304,8 +304,6 @@ class KnowledgeBase:
         attempt's target (base, m; the cell's exception record holds it), so that the strategy's
         end is interpolated in the fault's frame — for the corrections stored without their own
         (ContextRow.stop_offset_base)."""
-        if ctx.novel:
-            return None
         demos = self.demonstrations(ctx.level2)
         if stop_offset is not None:
             demos = [d if d.stop_offset_base is not None else replace(d, stop_offset_base=stop_offset(d.exception_id))

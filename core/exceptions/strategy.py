@@ -69,9 +69,17 @@ m put the end 0.7–1.2 mm across for −7 to −10 mm x faults (the 50-fault ca
 A demonstration whose goal lies across or against its class's direction (``x-``: toward −x)
 is left out (:func:`_agrees`): the classifier filed it under a wrong direction.
 
-No strategy (``None``: the operator is asked) for a novel context, for one without related
-corrections, and when the nearest related context is farther than ``max_distance`` (in scaled
-units) — extrapolating far from what was demonstrated would be a guess.
+A novel context (the classifier's novelty flag: it was not trained on anything like it) draws
+only on the corrections of novel contexts of its class, a known one only on known ones: a new
+kind of exception is learnt from its own demonstrations — the first time the operator is asked,
+as for any context without related corrections — and never mixed into the kinds the classifier
+knows. Measured live (2026-12-24): a part held 1.5 mm off along the gripper's x is flagged
+novel for y+ faults, labelled y+3, y+6, y+9 with magnitudes within 0.2 mm; the classifier's own
+aim then misses by the grasp offset, across the axis, beyond the resumed search.
+
+No strategy (``None``: the operator is asked) for an unclassified exception, for one without
+related corrections, and when the nearest related context is farther than ``max_distance`` (in
+scaled units) — extrapolating far from what was demonstrated would be a guess.
 """
 
 from __future__ import annotations
@@ -248,11 +256,13 @@ def _agrees(d: Demonstration, level2: str) -> bool:
 def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
             params: LWRParams | None = None,
             approach_axis_base: Sequence[float] = (0.0, 0.0, 1.0)) -> Strategy | None:
-    """The strategy for ``query`` from the demonstrations of its level-2 class, or None."""
+    """The strategy for ``query`` from the demonstrations of its level-2 class (novel ones for a
+    novel query, known ones for a known one: module doc), or None."""
     p = params or LWRParams()
-    if query.novel:
+    if query.label_path == ("unclassified",):
         return None
-    demos = [d for d in demonstrations if d.context.level2 == query.level2 and _agrees(d, query.level2)]
+    demos = [d for d in demonstrations if d.context.level2 == query.level2 and d.context.novel == query.novel
+             and _agrees(d, query.level2)]
     if not demos:
         return None
     d2, m, mq = _distances([d.context for d in demos], query, p)

@@ -210,7 +210,10 @@ class StrategyService:
         st = None
         lookup_ms = 0.0
         blind = self.policy in ("retry", "search")  # these ignore the context
-        if not after_strategy and (blind or not ctx.novel) and self.autonomous:
+        # a novel context: the knowledge base's corrections of novel ones (core.exceptions.strategy);
+        # the classifier's own magnitude (policy "context") is not to be trusted there
+        learns = self.policy in ("full", "no_probes")
+        if not after_strategy and (blind or learns or not ctx.novel) and self.autonomous:
             t1 = time.perf_counter()
             try:
                 st = self._strategy(ctx)
@@ -221,6 +224,7 @@ class StrategyService:
             hold(self.door, ep)  # the cell holds since the failing tick; now as the run's program
             ep.state = "awaiting_operator"
             why = ("the strategy just failed" if after_strategy else "teach mode" if not self.autonomous else "unclassified" if ctx.label_path == ("unclassified",)
+                   else f"novel context, no correction of a novel {ctx.level2} context yet" if ctx.novel and learns
                    else "novel context" if ctx.novel else f"no related correction for {ctx.level2}")
             set_states(self.door, self.db, ep, "awaiting_operator", "awaiting_operator",
                        {"waiting_because": why, "lookup_ms": round(lookup_ms, 2)})
