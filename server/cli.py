@@ -97,7 +97,7 @@ def _server_experiment(args) -> int:
     kw = {"profile": args.profile}
     if args.name == "exception-campaign":
         arms = tuple(a.strip() for a in (args.arms or ",".join(loop_experiments.ARMS)).split(",") if a.strip())
-        kw.update(arms=arms, hard=not args.simple)
+        kw.update(arms=arms, hard=not args.simple, batch=args.batch)
     getattr(loop_experiments, SERVER_EXPERIMENTS[args.name])(trials=args.trials, workers=args.workers, out_dir=out, **kw)
     write_index(out, readme=README if out == REPORTS_DIR else None)
     return 0
@@ -167,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exception-campaign: which of retry,search,context,full,no_probes (default all)")
     e.add_argument("--simple", action="store_true",
                    help="exception-campaign: issue 10's faults (one axis, whole mm) instead of the hard ones")
+    e.add_argument("--batch", action="store_true",
+                   help="exception-campaign: the hard faults with every part held 1.5 mm off in the gripper "
+                        "(server/loop_experiments.py GRASP_BIAS); report exception-campaign-batch")
     e.set_defaults(func=_experiment)
 
     exceptions_cli.register(sub)  # `reconcell dataset exceptions`, `reconcell exceptions …`

@@ -60,16 +60,20 @@ ARM_NAMES = {"retry": "(a) retry without context, ≤ 2 retries", "search": "(b)
              "no_probes": "(e) full loop without probes"}
 GRASP_MAX = 0.0003  # m per axis, the hard campaign's random part offset in the gripper (per fault)
 MINOR_MAX = 0.001  # m, the hard campaign's board offset along the other axis (per fault)
-#: m, tool x and y: a systematic part offset in the gripper (a magazine mounted off its taught
-#: place: every grasp off the same way) for ``hard_faults(bias=True)``; (0, 0) in the campaign.
-#: A bias large enough to beat the resumed search (1.2 mm) is one the context model does not
-#: label: measured live (2026-12-24, x and y faults of 2–9 mm, board ±0.3 mm across): with the
-#: part 1.5 mm along tool x, 8 of 12 were flagged novel and 4 of the 6 x faults labelled 'y / y+ / y+1'; 1.5 mm along
-#: tool +y labelled x+6 right, 1.5 mm along −y labelled it x−1; 1.2 mm along +y with the board
-#: ±1 mm across labelled x+6.73 as x−1 and x+8.72 as y+1. The model's data set has offsets along
-#: one axis and centred grasps only (issue 19), so such a batch goes to the operator as novel or
-#: misfiled in every arm alike: it cannot show what the knowledge base adds.
-GRASP_BIAS = (0.0, 0.0)
+#: m, tool x and y: ``--batch``'s systematic part offset in the gripper — a batch of parts from a
+#: magazine mounted off its taught place, so every grasp holds the part the same 1.5 mm off the
+#: gripper's centre along its x (base x: across the fault's axis for y faults, along it for x
+#: faults), plus the random ±GRASP_MAX. The context model was trained on centred grasps: its
+#: magnitude says where the board is, not where the peg must go; a person guiding the peg into the
+#: hole corrects it without knowing it. It is the cell's error that only the operator's
+#: corrections carry (issue 20: "faults whose fix is not the classifier's magnitude"). What the
+#: model makes of it, measured live (2026-12-24; board ±0.3 mm across): y+3, y+6, y+9 labelled
+#: right within 0.2 mm and flagged novel; y−3 (as y−2), y−6, y−9 right and known; x+6.7 right,
+#: x−6 right and novel, x+3, x+8.7, x−3, x−9 as 'y / y+ / y+1', novel. Other sizes measured:
+#: 1.0 mm along x changed no label; along the gripper's y, 1.5 mm toward the hole's −y side left
+#: x+6 right while 1.5 mm the other way made it x−1, and 1.2 mm with the board ±1 mm across made
+#: x+6.73 x−1 and x+8.72 y+1 (the data set's offsets lie along one axis; issue 19).
+GRASP_BIAS = (0.0015, 0.0)
 HTTP_TIMEOUT = 60.0  # s: a loaded 2-core machine answers a 10 s telemetry read slowly
 
 
@@ -256,23 +260,34 @@ def run_loop(trials: int | None, workers: int, out_dir: Path, profile: str = "ex
 
 
 # ---- exception-campaign ---------------------------------------------------------------------------
+def campaign_name(batch: bool) -> str:
+    """The report's name: ``exception-campaign``, or ``-batch`` with the batch's grasp offset."""
+    return "exception-campaign-batch" if batch else "exception-campaign"
+
+
 def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[str, ...] = ARMS,
-                 profile: str = "expert", hard: bool = True, last: int = 20, baseline_operator: bool = True) -> dict:
+                 profile: str = "expert", hard: bool = True, last: int = 20, baseline_operator: bool = True,
+                 batch: bool = False) -> dict:
     """Each arm on the same faults (module doc); the report collects the arms run so far (an arm
-    run again replaces its earlier row), so arms may be run one at a time."""
+    run again replaces its earlier row), so arms may be run one at a time. ``batch``: the hard
+    faults with every part held GRASP_BIAS off in the gripper (report exception-campaign-batch)."""
     n = trials or 50
     out_dir = Path(out_dir)
     bad = [a for a in arms if a not in ARMS]
     if bad or profile not in PROFILES:
         raise ValueError(f"arms must be among {', '.join(ARMS)} and profile one of {', '.join(PROFILES)}; "
                          f"got {arms}, {profile!r}")
-    faults = hard_faults(n) if hard else simple_faults(n)
-    path = out_dir / "exception-campaign.json"
+    if batch and not hard:
+        raise ValueError("--batch draws the hard faults with the batch's grasp offset: it cannot go with --simple")
+    name = campaign_name(batch)
+    faults = hard_faults(n, bias=batch) if hard else simple_faults(n)
+    path = out_dir / f"{name}.json"
     prev = json.loads(path.read_text()) if path.exists() else {}
     same = prev.get("n") == n and prev.get("hard") == hard and "arms" in prev
-    fault_model = {"minor_max_m": MINOR_MAX, "grasp_max_m": GRASP_MAX, "grasp_bias_m": list(GRASP_BIAS)} if hard else None
+    fault_model = {"minor_max_m": MINOR_MAX, "grasp_max_m": GRASP_MAX,
+                   "grasp_bias_m": list(GRASP_BIAS) if batch else [0.0, 0.0]} if hard else None
     same = same and prev.get("fault_model") == fault_model
-    out = prev if same else {"n": n, "hard": hard, "seed": 0, "fault_model": fault_model, "arms": {}}
+    out = prev if same else {"n": n, "hard": hard, "seed": 0, "fault_model": fault_model, "name": name, "arms": {}}
     for arm in arms:
         key = f"{arm}/{profile}"
         learning = arm in LEARNING_ARMS
@@ -282,7 +297,7 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
             out.update({k: res[k] for k in ("no_exception", "n_last", "resolved_alone_last20", "resolved_alone_all")})
             out["faults"] = res["faults"]
             out["lwr_study"] = res.get("lwr_study")
-        _write(out_dir, "exception-campaign", out, _campaign_md(out))
+        _write(out_dir, name, out, _campaign_md(out))
         _campaign_plot(out_dir, out)
     return out
 
@@ -411,11 +426,12 @@ def _write(out_dir: Path, name: str, data: dict, md: str) -> None:
     (out_dir / f"{name}.md").write_text(md)
 
 
-def rewrite_campaign_report(out_dir: Path) -> None:
-    """Rebuild exception-campaign.md / .png from its JSON."""
+def rewrite_campaign_report(out_dir: Path, name: str = "exception-campaign") -> None:
+    """Rebuild the campaign report's .md / .png from its JSON."""
     out_dir = Path(out_dir)
-    out = json.loads((out_dir / "exception-campaign.json").read_text())
-    _write(out_dir, "exception-campaign", out, _campaign_md(out))
+    out = json.loads((out_dir / f"{name}.json").read_text())
+    out.setdefault("name", name)
+    _write(out_dir, name, out, _campaign_md(out))
     _campaign_plot(out_dir, out)
 
 
@@ -493,14 +509,16 @@ def _campaign_md(out: dict) -> str:
     what = (f"{n} faults (seed 0): board offset 1–10 mm along x or y, either sign, with ±{fm.get('minor_max_m', MINOR_MAX) * 1e3:.1f} mm "
             f"along the other axis; the part offset in the gripper "
             + (f"by a systematic ({bias[0] * 1e3:+.1f}, {bias[1] * 1e3:+.1f}) mm in tool x, y (the batch's pegs from a "
-               f"magazine off its taught place: base −y here, across the fault's axis for x faults, along it for y "
+               f"magazine off its taught place: base x here, across the fault's axis for y faults, along it for x "
                f"faults; the context model never saw it, a person corrects it unknowingly; its size is bounded by what "
                f"the model still labels: server/loop_experiments.py GRASP_BIAS) " if bias and any(bias) else "")
             + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; object A. "
             f"Not injected: fixture yaw (the fault API moves fixtures in x and y only); objects other than A (the "
             f"shipped context model covers A only)." if out.get("hard") else
             f"{n} faults (seed 0): board offset x or y, 1–10 mm, either sign.")
-    lines = ["# exception-campaign (issues 10 and 20)", "", _DEV, "", what, "",
+    title = (f"# {out.get('name', 'exception-campaign')} (issues 10 and 20)" + (
+        ": a batch of parts held off in the gripper" if str(out.get("name", "")).endswith("-batch") else ""))
+    lines = [title, "", _DEV, "", what, "",
              "Arms on the same faults, a fresh server and knowledge base each; the arms that learn nothing "
              "(a, b, c) run only the last faults (they keep nothing from one fault to the next: 'faults run' says "
              "which), so their 'overall' is those; where their row says 'not corrected', the run was aborted at the "
@@ -551,9 +569,11 @@ def _campaign_md(out: dict) -> str:
                          f"{'' if not err else f'{err[0] * 1e3:+.2f}, {err[1] * 1e3:+.2f}'} | "
                          f"{r.get('search_probes', '')} | {r['operator_corrections']} | {r['operator_wall_s']} |")
         lines += ["", "Speed:", _speed(full["faults"], full.get("load"))]
-    lines += ["![campaign](exception-campaign.png)", "",
+    name = out.get("name", "exception-campaign")
+    lines += [f"![campaign]({name}.png)", "",
               "Command: `reconcell experiment exception-campaign --trials 50 [--arms full,no_probes,retry,search,"
-              "context] [--profile expert|novice] [--simple]` (each arm's wall time and load in its row)."]
+              f"context] [--profile expert|novice] {'--batch' if name.endswith('-batch') else '[--simple]'}` "
+              "(each arm's wall time and load in its row)."]
     return "\n".join(lines) + "\n"
 
 
@@ -629,5 +649,5 @@ def _campaign_plot(out_dir: Path, out: dict) -> None:
     ax[1].set_ylabel("strategy end error along the axis, RMS mm")
     ax[1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out_dir / "exception-campaign.png", dpi=110)
+    fig.savefig(out_dir / f"{out.get('name', 'exception-campaign')}.png", dpi=110)
     plt.close(fig)

@@ -132,10 +132,25 @@ def _loop(d: dict) -> tuple[str, str]:
             "−6 mm corrected once, then alone; −5 mm by combining −6 and −4")
 
 
+#: the exception campaign's baselines (server/loop_experiments.py ARMS), as the index names them
+_BASELINES = {"retry": "retry", "search": "search only", "context": "classifier only"}
+
+
+def _best_baseline(d: dict) -> str:
+    """', best baseline: classifier only 40 %' — the baseline arm with the most resolved alone."""
+    base = [(v["resolved_alone_last20"], _BASELINES[k.split("/")[0]]) for k, v in (d.get("arms") or {}).items()
+            if k.split("/")[0] in _BASELINES and k.endswith("/expert")]
+    if not base:
+        return ""
+    rate, name = max(base)
+    return f", best baseline ({name}) {100 * rate:.0f} %"
+
+
 def _campaign(d: dict) -> tuple[str, str]:
     return (f"{d['n']} faults{' (reduced)' if d['n'] < 50 else ''}, {d['no_exception']} without an exception; "
             f"resolved alone over the last "
-            f"{d['n_last']}: {100 * d['resolved_alone_last20']:.0f} % (goal ≥ 90 % over the last 20 of 50)",
+            f"{d['n_last']}: full loop {100 * d['resolved_alone_last20']:.0f} %{_best_baseline(d)} "
+            f"(goal ≥ 90 % over the last 20 of 50, ≥ 20 points above the best baseline)",
             "no campaign in the paper")
 
 
@@ -210,8 +225,8 @@ def _clearance_short(d: dict) -> tuple[str, str]:
 
 
 def _campaign_short(d: dict) -> tuple[str, str]:
-    return (f"resolved alone over the last {d['n_last']} of {d['n']}: {100 * d['resolved_alone_last20']:.0f} %",
-            "no campaign (goal ≥ 90 %)")
+    return (f"resolved alone over the last {d['n_last']} of {d['n']}: full loop "
+            f"{100 * d['resolved_alone_last20']:.0f} %{_best_baseline(d)}", "no campaign (goal ≥ 90 %)")
 
 
 def _hca_last(d: dict) -> int:
@@ -276,6 +291,8 @@ ROWS: list[Row] = [
         _clearance, _clearance_short),
     Row("exception-campaign", "issue 10", "random board offsets in sequence, the knowledge base growing",
         _campaign, _campaign_short),
+    Row("exception-campaign-batch", "issue 20", "the same faults, every part held 1.5 mm off in the gripper: "
+        "an error only the operator's corrections carry", _campaign, _campaign_short),
     Row("disassembly-hca", "D3.3 §2", "the battery out of heat-cost allocators in sequence, full loop vs retry twice",
         _hca, _hca_short),
 ]
