@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from core.exceptions.cli import DEFAULT_MODEL
 from core.exceptions.strategy import propose
+from core.experiments.report import git_commit
 from server.db import ExceptionRow
 from server.operator import PROFILES, SimulatedOperator
 from server.services.strategies import context_of, exception_pose
@@ -309,6 +310,7 @@ def _run_arm(arm: str, profile: str, faults: list[dict], learning: bool, last: i
     counted as an intervention without a time (for the arms that learn nothing, where the
     correction changes nothing later: it saves the machine the correction's realtime minutes)."""
     tmp = Path(tempfile.mkdtemp(prefix=f"reconcell-campaign-{arm}-"))  # a fresh database each arm
+    commit = git_commit()  # the arms of one report may come from different runs
     first = 0 if learning else max(0, len(faults) - last)
     rows = []
     t0 = time.monotonic()
@@ -330,7 +332,7 @@ def _run_arm(arm: str, profile: str, faults: list[dict], learning: bool, last: i
         except Exception as e:  # the arm's rows stand without it; the error goes into the report
             study = {"error": repr(e)}
     res = summarise(rows)
-    res.update({"arm": arm, "profile": profile, "first_fault": first, "faults": rows, "strategies": kb,
+    res.update({"arm": arm, "profile": profile, "first_fault": first, "faults": rows, "strategies": kb, "commit": commit,
                 "operator": operator,
                 "lwr_study": study, "wall_s": round(time.monotonic() - t0, 1), "load": [load0, os.getloadavg()[0]]})
     return res
@@ -497,6 +499,10 @@ def _loop_md(out: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _load_cell(load) -> str:
+    return "–" if not load else f"{load[0]:.1f}, {load[1]:.1f}"
+
+
 def _pct(x) -> str:
     return "–" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{100 * x:.0f} %"
 
@@ -526,15 +532,19 @@ def _campaign_md(out: dict) -> str:
              "its realtime minutes). 'Resolved alone': the run succeeded without the operator, over the faults that "
              "raised an exception; 'mean attempts': skill starts per fault (each exception ends one).", "",
              "| arm | operator | faults run | resolved alone, last 20 | resolved alone, overall | succeeded (with operator) | "
-             "operator interventions | operator wall s | mean attempts per fault | wall s | load (start, end) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "operator interventions | operator wall s | mean attempts per fault | wall s | load (start, end) | code |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, a in sorted(arms.items(), key=lambda kv: (ARMS.index(kv[1]["arm"]), kv[1]["profile"])):
         lines.append(f"| {ARM_NAMES[a['arm']]} | {a['profile']} | {a['n_faults']} (from {a['first_fault']}) | "
                      f"**{_pct(a['resolved_alone_last20'])}** ({a['resolved_alone_last20_count']}/{a['n_last']}) | "
                      f"{_pct(a['resolved_alone_all'])} | {_pct(a['succeeded_all']) if a.get('operator', True) else '– (aborted at the hand-over)'} | "
                      f"{a['operator_interventions']} | "
                      f"{a['operator_wall_s'] if a.get('operator', True) else 'not corrected'} | {a['mean_attempts']:.2f} | {a['wall_s']} | "
-                     f"{a['load'][0]:.1f}, {a['load'][1]:.1f} |")
+                     f"{_load_cell(a.get('load'))} | {a.get('commit', '–')} |")
+    notes = [f"- {ARM_NAMES[a['arm']]}: {a['note']}" for a in arms.values() if a.get("note")]
+    if out.get("not_run"):
+        notes.append(f"- Not run: {out['not_run']}.")
+    lines += [""] + notes if notes else []
     full = arms.get("full/expert")
     base = [a for a in arms.values() if a["arm"] in ("retry", "search", "context") and a["profile"] == "expert"]
     if full and base:
