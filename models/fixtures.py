@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from models import contact
-from models.parts import OBJECTS
+from models.parts import OBJECTS, RING
 
 GROUP_FIXTURE = 0
 #: TCP orientation "flange pointing down": tool x = base x, tool z = base -z.
@@ -556,6 +556,77 @@ def _wiping_surface(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
 WIPING_SURFACE = Fixture("wiping_surface", "curved surface of A.2 §IV, 0.26 x 0.51 m, "
                          "h(y) = 0.02 sin(π/0.19·y + 0.44) + 0.02 m", SURFACE_ORIGIN, _wiping_surface)
 
+# ---------------------------------------------------------------------------------------------
+# the copper sliding ring's pallet (A.4 §3.3, Fig. 5: "inserting copper sliding rings into metal
+# pallets ... a multiple peg-in-hole problem"): a steel block with a round seat for the ring base
+# and two lug holes beside it, four screw heads on its top (the "mold" and "screws" of A.4 Fig. 8)
+
+PALLET_ORIGIN = (0.47, 0.0, 0.0)  # m, centre of the pallet's bottom; in the cell camera's view
+PALLET_HALF = 0.035  # m, the pallet is 70 × 70 mm
+PALLET_BASE = 0.004  # m, solid plate under the lug holes
+PALLET_LUG = 0.010  # m, the layer the lug holes go through
+PALLET_TOP = PALLET_BASE + PALLET_LUG + RING.seat_depth  # m above the table (20 mm)
+SEAT_WALL = 0.0065  # m, radial wall of the seat's box ring (its frame's square must fit inside it)
+PALLET_SCREWS = ((0.026, 0.026), (-0.026, 0.026), (0.026, -0.026), (-0.026, -0.026))
+
+
+def lug_holes() -> list[tuple[float, float, float, float]]:
+    """The two lug holes (x0, x1, y0, y1) relative to the seat's centre, m."""
+    r, c = RING, RING.clearance
+    lo, hi = r.ear_radius - c, r.ear_radius + r.ear_thickness + c
+    w = r.ear_width / 2 + c
+    return [(lo, hi, -w, w), (-hi, -lo, -w, w)]
+
+
+def ring_seat_pose(offset_xy=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Entrance of the ring's seat: (pos, R) in the base frame; ``pos`` the seat's centre on the
+    pallet top, ``R`` the TCP orientation with which the ring fits (lugs along base x)."""
+    return np.array(PALLET_ORIGIN) + _offset(offset_xy) + np.array([0.0, 0.0, PALLET_TOP]), R_DOWN.copy()
+
+
+def _ring_pallet(spec: mujoco.MjSpec, pos: np.ndarray) -> None:
+    body = spec.worldbody.add_body(name="ring_pallet", pos=list(pos))
+    steel = (0.5, 0.52, 0.56, 1)
+    h = PALLET_HALF
+    _box(body, "ring_mold_base", (-h, -h, 0), (h, h, PALLET_BASE), steel, contact.TIGHT_FIT)
+    holes = lug_holes()
+    z0, z1 = PALLET_BASE, PALLET_BASE + PALLET_LUG
+    for k, (x0, x1, y0, y1) in enumerate(_rect_fill(h, holes)):
+        _box(body, f"ring_mold_lug{k}", (x0, y0, z0), (x1, y1, z1), steel, contact.TIGHT_FIT)
+    # the seat: a ring of boxes tangent to the seat's radius, and a frame around it (as _ring)
+    n = RING_BOXES
+    r_in = RING.base_radius + RING.clearance
+    r_out = r_in + SEAT_WALL
+    half_t = r_out * math.tan(math.pi / n)
+    hz = RING.seat_depth / 2
+    for i in range(n):
+        phi = 2 * math.pi * i / n
+        rc = r_in + SEAT_WALL / 2
+        g = body.add_geom(name=f"ring_mold_seat{i}", type=_BOX, size=[SEAT_WALL / 2, half_t, hz],
+                          pos=[rc * math.cos(phi), rc * math.sin(phi), z1 + hz],
+                          quat=[math.cos(phi / 2), 0, 0, math.sin(phi / 2)], rgba=list(steel), group=GROUP_FIXTURE)
+        _material(g, contact.TIGHT_FIT, contact.FIXTURE_FRICTION)
+    a_max = r_out * math.cos(math.pi / n) / math.sqrt(2)
+    if a_max <= r_in:
+        raise ValueError("SEAT_WALL too thin for the ring's seat")
+    a = (r_in + a_max) / 2
+    if r_out / math.cos(math.pi / n) >= RING.ear_radius - RING.clearance:
+        raise ValueError("the seat's wall reaches into the lug holes")
+    for k, (x0, x1, y0, y1) in enumerate(_rect_fill(h, [(-a, a, -a, a)] + holes)):
+        _box(body, f"ring_mold_top{k}", (x0, y0, z1), (x1, y1, PALLET_TOP), steel, contact.TIGHT_FIT)
+    for k, (sx, sy) in enumerate(PALLET_SCREWS):  # socket-head screws holding the pallet (M5: Ø8.5)
+        g = body.add_geom(name=f"ring_screw{k}", type=_CYL, size=[0.00425, 0.0025, 0],
+                          pos=[sx, sy, PALLET_TOP + 0.0025], rgba=[0.2, 0.2, 0.22, 1], group=GROUP_FIXTURE)
+        _material(g, contact.DEFAULT, contact.FIXTURE_FRICTION)
+    body.add_site(name="ring_seat_entrance", pos=[0, 0, PALLET_TOP], size=[0.002] * 3, group=4)
+
+
+RING_PALLET = Fixture("ring_pallet", "steel pallet for the copper sliding ring (A.4 §3.3): a round seat "
+                      f"{RING.seat_depth * 1e3:.0f} mm deep and two lug holes, "
+                      f"{RING.clearance * 1e3:.1f} mm clearance per side, top at z={PALLET_TOP:.3f} m",
+                      PALLET_ORIGIN, _ring_pallet)
+
+
 FIXTURES: dict[str, Fixture] = {
     "plate": Fixture("plate", "flat 30x30 cm plate, top at z=0.10 m", (0.5, 0.0, 0.10), _plate),
     "peg_board": Fixture("peg_board", "board with holes for objects A-D (A.1 Fig. 1), top at "
@@ -564,7 +635,8 @@ FIXTURES: dict[str, Fixture] = {
     "lid": LID,
     "screw": SCREW,
     "wiping_surface": WIPING_SURFACE,
+    "ring_pallet": RING_PALLET,
 }
 
-__all__ = ["FIXTURES", "Fixture", "FixtureRuntime", "hole_pose", "hole_size", "lever_pose",
+__all__ = ["FIXTURES", "Fixture", "FixtureRuntime", "hole_pose", "hole_size", "lever_pose", "ring_seat_pose",
            "screw_pose", "surface_height", "surface_normal", "wipe_start_pose"]

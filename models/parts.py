@@ -36,3 +36,41 @@ OBJECTS: dict[str, InsertionObject] = {
     "C": InsertionObject("C", "cylinder", (0.030, 0.030), 0.050, 2.5e-5, 5.0e-5, 60.0),
     "D": InsertionObject("D", "key", (0.008, 0.0025), 0.037, 1.0e-4, 1.0e-4, 40.0),
 }
+
+
+# ---------------------------------------------------------------------------------------------
+# the copper sliding ring of a car starter (A.4 §3.3, Fig. 5): a ring base with two wings and two
+# lugs (ears), inserted into a metal pallet (a multiple peg-in-hole: the base into its round seat,
+# both lugs into their holes). The paper gives no dimensions; these are of a small starter's
+# slip ring, chosen so that a 1 mm target error already fails (clearances 0.3 mm per side).
+
+
+@dataclass(frozen=True)
+class RingPart:
+    """Dimensions, m. Part frame = tool frame: z down into the work, origin at the flange. The
+    ring base is a cylinder (its bore is hidden under the gripper and plays no part in the fit);
+    the wings are flat tabs at the base's top along ±y; each ear is a radial arm at the base's
+    top along ±x ending in a lug that hangs ``ear_below`` below the base's bottom."""
+
+    base_radius: float = 0.014
+    base_height: float = 0.008
+    wing_length: float = 0.010  # radially beyond the base
+    wing_width: float = 0.008
+    wing_thickness: float = 0.0012
+    ear_radius: float = 0.022  # lug's inner face from the axis
+    ear_thickness: float = 0.0025  # lug, radial
+    ear_width: float = 0.005  # lug, tangential
+    ear_below: float = 0.006  # lug tip below the base's bottom
+    arm_thickness: float = 0.0015  # the arm from the base to the lug, at the base's top
+    #: clearance per side of the base in its seat and of a lug in its hole
+    clearance: float = 3.0e-4
+    seat_depth: float = 0.006  # the base's seat below the pallet top
+    #: the lug's stiffness against bending about its tangential axis at the arm, N·m/rad (a
+    #: 0.8 mm copper strip 5 mm wide, 14 mm long: E I / L = 117 GPa · 2.1e-13 m⁴ / 14 mm ≈ 1.8)
+    ear_stiffness: float = 1.8
+    mass: float = 0.012  # kg, the copper ring (ρ 8.9 g/cm³)
+    #: stop force along z (the contact limit of the insertion), N
+    force_limit: float = 40.0
+
+
+RING = RingPart()

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from models.contact import TIGHT_FIT, TOOL_FRICTION
-from models.parts import OBJECTS
+from models.parts import OBJECTS, RING
 
 ADAPTER_LENGTH = 0.012  # m, the plate between flange and tool
 ADAPTER_RADIUS = 0.035
@@ -135,6 +135,86 @@ def _none(body):
     _adapter(body)
 
 
+#: the ring gripper (A.4 §3.3): a palm with two fingers over the ring's wings, holding the copper
+#: sliding ring (models/parts.py ``RING``) with its top against the palm; the TCP is the centre of
+#: the ring base's bottom face
+RING_PALM = 0.016  # m, palm height below the adapter
+RING_TOP = ADAPTER_LENGTH + RING_PALM  # m, the ring's top in the tool frame
+EAR_ARMATURE = 2.0e-5  # kg m², see ring_builder
+EAR_DAMPING = 0.01  # N·m·s/rad, ≈ 0.8 of critical with the armature
+EAR_RANGE = 0.4  # rad
+
+
+def ring_builder(bend: float = 0.0, bent_ears: tuple[int, ...] = (), dx: float = 0.0, dy: float = 0.0,
+                 rz: float = 0.0) -> Callable[[mujoco.MjsBody], None]:
+    """Geom builder of the ``ring_gripper`` tool: gripper and ring, the ring shifted in the grip by
+    (``dx``, ``dy``) m and turned by ``rz`` rad about the tool axis (grasp jitter); a bad part has
+    the lugs in ``bent_ears`` (0: the +x lug, 1: the −x one) bent outward by ``bend`` rad at their
+    arm, and both wings bent up by half of it.
+
+    Deformable by joints, not flex (measured, scripts in the commit: MuJoCo 4.0.1, 1 ms, this
+    machine at load ≈ 2): each lug is a body on a hinge about its tangential axis at the arm, with
+    the copper strip's bending stiffness (``RING.ear_stiffness``), an armature that keeps the hinge's
+    natural frequency at ≈ 300 rad/s (the lug alone, ≈ 1.5 g, would ring at ≈ 4 kHz: unstable at
+    1 ms) and damping near critical. The ring base itself is rigid: its deformation does not decide
+    the fit (the base's seat has the same clearance either way) and its lugs' does. A MuJoCo flex
+    ring (``flexcomp`` of the same lugs as 2D shells with ≈ 60 vertices) costs an order of
+    magnitude more per step, and its contacts cannot take the TIGHT_FIT solref the pallet's
+    0.3 mm clearances need (a flex's elastic solver and its contact softness fight at 1 ms): see
+    models/CONTACT.md §10 for the numbers."""
+    r = RING
+    off = np.array([dx, dy, 0.0])
+    copper = (0.80, 0.45, 0.22, 1)
+    z_top = RING_TOP
+
+    def build(body):
+        R_g = _euler(0.0, 0.0, rz)
+
+        def put(v):
+            return off + R_g @ np.asarray(v, float)
+
+        _adapter(body)
+        grey = (0.35, 0.36, 0.4, 1)
+        _geom(body, "ring_gripper_palm", mujoco.mjtGeom.mjGEOM_BOX, (0.018, 0.018, RING_PALM / 2),
+              (0, 0, ADAPTER_LENGTH + RING_PALM / 2), 0.12, grey)
+        for k, s in enumerate((1, -1)):  # fingers over the wings, ending at the ring's top
+            _geom(body, f"ring_gripper_finger{k}", mujoco.mjtGeom.mjGEOM_BOX, (0.005, 0.004, 0.006),
+                  (0, s * (r.base_radius + 0.004), z_top - 0.006), 0.02, grey)
+        hb = r.base_height / 2
+        _geom(body, "ring_base", mujoco.mjtGeom.mjGEOM_CYLINDER, (r.base_radius, hb), put((0, 0, z_top + hb)),
+              r.mass * 0.6, copper, tight=True, quat=_quat(R_g))
+        wb = 0.5 * bend
+        for k, s in enumerate((1, -1)):  # wings along ±y at the top, bent up (towards the palm) on a bad part
+            half = r.wing_length / 2
+            R_w = _euler(-s * wb, 0.0, 0.0) if bend else np.eye(3)  # about x: the wing's tip to −z
+            hinge = np.array([0.0, s * r.base_radius, z_top + r.wing_thickness / 2])
+            c = hinge + R_w @ np.array([0.0, s * half, 0.0])
+            _geom(body, f"ring_wing{k}", mujoco.mjtGeom.mjGEOM_BOX, (r.wing_width / 2, half, r.wing_thickness / 2),
+                  put(c), r.mass * 0.05, copper, tight=True, quat=_quat(R_g @ R_w))
+        for k, s in enumerate((1, -1)):  # lugs along ±x, each on its hinge about the tangent (tool y)
+            hinge = np.array([s * r.ear_radius, 0.0, z_top + r.arm_thickness / 2])
+            arm_len = r.ear_radius - r.base_radius
+            _geom(body, f"ring_ear_arm{k}", mujoco.mjtGeom.mjGEOM_BOX, (arm_len / 2, r.ear_width / 2, r.arm_thickness / 2),
+                  put((s * (r.base_radius + arm_len / 2), 0.0, z_top + r.arm_thickness / 2)), r.mass * 0.05, copper,
+                  tight=True, quat=_quat(R_g))
+            ear = body.add_body(name=f"ring_ear{k}", pos=list(put(hinge)), quat=_quat(R_g))
+            j = ear.add_joint(name=f"ring_ear{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                              range=[-EAR_RANGE, EAR_RANGE], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
+            j.stiffness = [r.ear_stiffness, 0.0, 0.0]
+            j.damping = [EAR_DAMPING, 0.0, 0.0]
+            j.armature = EAR_ARMATURE
+            b = bend if k in bent_ears else 0.0
+            # outward: the +x lug's tip to +x is a rotation about +y; the −x lug's about −y
+            R_e = _euler(0.0, s * b, 0.0)
+            a = r.arm_thickness / 2
+            tip = r.base_height + r.ear_below - a  # the lug's tip below the hinge
+            c = R_e @ np.array([s * r.ear_thickness / 2, 0.0, (tip - a) / 2])
+            _geom(ear, f"ring_ear_lug{k}", mujoco.mjtGeom.mjGEOM_BOX, (r.ear_thickness / 2, r.ear_width / 2, (tip + a) / 2),
+                  c, r.mass * 0.1, copper, tight=True, quat=_quat(R_e))
+
+    return build
+
+
 def _peg_tcp(name):
     return (0.0, 0.0, ADAPTER_LENGTH + OBJECTS[name].length)
 
@@ -150,6 +230,8 @@ TOOLS: dict[str, Tool] = {
     "suction": Tool("suction", "suction cup Ø14 mm on a 70 mm stem (vacuum on while mounted)",
                     (0.0, 0.0, ADAPTER_LENGTH + SUCTION_LENGTH), _suction),
     "none": Tool("none", "bare flange adapter", (0.0, 0.0, ADAPTER_LENGTH), _none),
+    "ring_gripper": Tool("ring_gripper", "gripper holding the copper sliding ring (A.4 §3.3)",
+                         (0.0, 0.0, RING_TOP + RING.base_height), ring_builder()),
 }
 
 
@@ -228,7 +310,16 @@ def _euler(rx, ry, rz) -> np.ndarray:
 
 
 def faulted_peg(tool: str, fault: ToolFault) -> Callable[[mujoco.MjsBody], None]:
-    """Geom builder of peg tool ``tool`` (``peg_A`` …) with ``fault`` applied."""
+    """Geom builder of peg tool ``tool`` (``peg_A`` …) with ``fault`` applied; for the
+    ``ring_gripper`` the ring's grasp jitter (``dx``, ``dy``, ``rz``) and a bad part
+    (``part="deformed"``: the +x lug bent outward by ``bend`` rad if ``bend`` > 0, the −x lug by
+    |``bend``| if < 0; :func:`ring_builder`)."""
+    if tool == "ring_gripper":
+        if fault.part == "wrong" or fault.rx or fault.ry:
+            raise ValueError("the ring gripper's faults are a grasp shift (dx, dy), a turn rz and a bad "
+                             "(deformed) ring; not rx, ry or a wrong part")
+        b = abs(fault.bend)
+        return ring_builder(b, ((0,) if fault.bend > 0 else (1,)) if b else (), fault.dx, fault.dy, fault.rz)
     if not tool.startswith("peg_") or tool[4:] not in OBJECTS:
         raise ValueError(f"tool faults apply to peg tools only ({', '.join(f'peg_{n}' for n in OBJECTS)}), "
                          f"got {tool!r}")

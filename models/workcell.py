@@ -28,6 +28,7 @@ TASK_SCENES: dict[str, tuple[str, tuple[str, ...]]] = {
     "hca": ("pusher", ("hca",)),
     "hca_lever": ("lever", ("hca",)),
     "hca_battery": ("suction", ("hca",)),
+    "ring": ("ring_gripper", ("ring_pallet",)),
     "free": ("none", ()),
 }
 #: the device's state in a device scene: what the earlier steps of its task leave (a step's skill
@@ -159,7 +160,8 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
             continue
         dx, dy = config.fixture_offsets.get(name, (0.0, 0.0))
         FIXTURES[name].build(spec, np.array([dx, dy]))
-    if "peg_board" in config.fixtures:  # the insertion's sensor module with the fixed camera (A.4 §3.1)
+    if "peg_board" in config.fixtures or "ring_pallet" in config.fixtures:
+        # the insertion's sensor module with the fixed camera (A.4 §3.1)
         add_cell_camera(spec)
     spec.add_key(name="home", qpos=list(panda.Q_HOME) + [0.0] * (spec.compile().nq - 7))
     return spec

@@ -15,6 +15,8 @@ from pydantic import BaseModel, ValidationError
 from core.skills.insertion import InsertionSkill
 from core.skills.insertion_params import RESUME_PROBES, RESUME_SEARCH_RADIUS, InsertionParams
 from core.skills.levering import LeveringSkill
+from core.skills.ring_insertion import RingInsertionSkill
+from core.skills.ring_insertion_params import RingInsertionParams
 from core.skills.levering_params import LeveringParams
 from core.skills.unscrewing import UnscrewingSkill
 from core.skills.unscrewing_params import UnscrewingParams
@@ -79,6 +81,10 @@ def _insertion(params, record):
     return InsertionSkill(params, record=record)
 
 
+def _ring_insertion(params, record):
+    return RingInsertionSkill(params, record=record)
+
+
 def _levering(params, record):
     return LeveringSkill(params, record=record)
 
@@ -115,6 +121,10 @@ def _specs() -> dict[str, SkillSpec]:
             "until done", InsertionParams, "insertion_A", _insertion,
             scene_of=_insertion_scene, preset=(("method", "fsm"),), resume_search_of=_insertion_resume_search),
     }
+    out["ring_insertion"] = SkillSpec(
+        "ring_insertion", "copper sliding ring into its pallet (A.4 §3.3): base into its seat, both "
+        "lugs into their holes; target_dx/dy: the robot's target error", RingInsertionParams, "ring",
+        _ring_insertion)
     out["levering"] = SkillSpec("levering", "lever a lid open with constraint-based UFIC (A.3 §III-A)",
                                 LeveringParams, "levering", _levering)
     out["unscrewing"] = SkillSpec("unscrewing", "push-to-start unscrewing, screw out 25 mm "
