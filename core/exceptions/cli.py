@@ -14,6 +14,9 @@ from pathlib import Path
 # from this module, and scikit-learn with the simulator costs 16 s at import, the data set
 # module (pyarrow, the simulator) 7.6 s (python -X importtime, 2 cores at load 25).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "data" / "context_A.joblib"
+#: the copper ring's shipped model (``reconcell exceptions train --data DATA/exceptions_ring.parquet
+#: --out`` this), trained on the ring's data set, seed 0
+RING_MODEL = Path(__file__).resolve().parent / "data" / "context_ring.joblib"
 
 
 def _dataset(args) -> int:
@@ -22,33 +25,36 @@ def _dataset(args) -> int:
 
 
 def train(data: str | Path, out: str | Path, seed: int = 0) -> dict:
-    """Train the PCT ensemble on a data set's 180 A.4 entries (novel kinds left out), save it."""
+    """Train the PCT ensemble on a data set's entries (A.4's 180 for peg-in-hole, the ring's; novel
+    kinds left out) for its task (core/exceptions/tasks.py), save it."""
     # scikit-learn, pyarrow, the simulator: 16 s at import (see DEFAULT_MODEL), `train` only
     from core.exceptions.context import PCTEnsemble, label_matrix
     from core.exceptions.dataset import load_dataset
-    from core.exceptions.features import feature_matrix, mean_masks
+    from core.exceptions.tasks import context_task
 
     t0 = time.perf_counter()
-    ds = load_dataset(data)
-    ds = ds.select([k in ("offset", "success") for k in ds.kind])
-    means = mean_masks([r for r, lab in zip(ds.records, ds.labels) if lab.l1 == "no_error"])
-    X = feature_matrix(ds.records, means)
-    m = PCTEnsemble(seed=seed).fit(X, label_matrix(ds.labels), means)
-    from core.exceptions.evaluate import FEATURE_SETS, accuracy, cross_validate  # scikit-learn: as above
+    ds = load_dataset(data).train_set()
+    ct = context_task(ds.task)
+    fs = ct.features
+    means = fs.mean_masks([r for r, lab in zip(ds.records, ds.labels) if lab.l1 == "no_error"])
+    X = fs.matrix(ds.records, means)
+    Y = label_matrix(ds.labels, ct.hierarchy)
+    m = PCTEnsemble(seed=seed, task=ct).fit(X, Y, means)
+    from core.exceptions.evaluate import accuracy, cross_validate, feature_sets  # scikit-learn: as above
     # the F/T-only ensemble for exceptions whose image features are missing (PCTEnsemble.fallback)
-    m.fallback = PCTEnsemble(seed=seed, feature_mask=FEATURE_SETS["ft"]).fit(X, label_matrix(ds.labels), None)
+    m.fallback = PCTEnsemble(seed=seed, feature_mask=feature_sets(ct)["ft"], task=ct).fit(X, Y, None)
     t_fit = time.perf_counter() - t0
-    preds, _ = cross_validate(ds.records, ds.labels, "both", folds=10, seed=seed)
+    preds, _ = cross_validate(ds.records, ds.labels, "both", folds=10, seed=seed, task=ct)
     cams = {r.frame.camera for r in ds.records if r.frame is not None}
     if len(cams) != 1:
         raise ValueError(f"{data}: frames from cameras {sorted(cams)}; a model is trained on one camera's frames")
     obj = ds.meta.get("reconcell.object")
-    m.meta.update(dataset_sha256=ds.sha256, dataset_object=obj, task=f"insertion_{obj}", camera=cams.pop(),
+    m.meta.update(dataset_sha256=ds.sha256, dataset_object=obj, task=ds.task, camera=cams.pop(),
                   n_train=len(ds), train_time_s=round(t_fit, 2), score_cv10=accuracy(preds, ds.labels),
-                  score_cv10_ft=accuracy(cross_validate(ds.records, ds.labels, "ft", folds=10, seed=seed)[0],
-                                         ds.labels),
+                  score_cv10_ft=accuracy(cross_validate(ds.records, ds.labels, "ft", folds=10, seed=seed,
+                                                        task=ct)[0], ds.labels),
                   score_cv10_vision=accuracy(cross_validate(ds.records, ds.labels, "vision", folds=10,
-                                                            seed=seed)[0], ds.labels))
+                                                            seed=seed, task=ct)[0], ds.labels))
     path = m.save(out)
     return {"model": str(path), "bytes": path.stat().st_size, **m.meta}
 
@@ -64,7 +70,7 @@ def _classify(args) -> int:
     from core.exceptions.dataset import load_dataset
 
     ds = load_dataset(args.data)
-    m = PCTEnsemble.load(args.model, task=f"insertion_{ds.meta.get('reconcell.object')}")
+    m = PCTEnsemble.load(args.model, task=ds.task)
     n = len(ds) if args.limit is None else min(args.limit, len(ds))
     for i in range(n):
         c = m.classify(ds.records[i])
@@ -75,13 +81,16 @@ def _classify(args) -> int:
 def register(sub) -> None:
     d = sub.add_parser("dataset", help="generate a data set in simulation",
                        description="exceptions: the A.4 §3.2 peg-in-hole exception data set (180 entries "
-                                   "+ novel kinds) as Parquet.")
+                                   "+ novel kinds) as Parquet; with --task ring the A.4 §3.3 copper ring's "
+                                   "(target errors, bad parts, successes: 180 entries).")
     d.add_argument("what", choices=["exceptions"], help="which data set")
     d.add_argument("--out", required=True, help="output directory")
-    d.add_argument("--object", default="A", help="insertion object(s), comma-separated (default A)")
+    d.add_argument("--task", choices=["peg", "ring"], default="peg",
+                   help="peg: peg-in-hole on the peg board (default); ring: the copper sliding ring")
+    d.add_argument("--object", default=None, help="peg-in-hole object(s), comma-separated (default A)")
     d.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     d.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
-    d.add_argument("--novel", type=int, default=12, help="entries of kinds not trained on (default 12)")
+    d.add_argument("--novel", type=int, default=None, help="peg-in-hole entries of kinds not trained on (default 12)")
     d.add_argument("--limit", type=int, default=None, help="only the first N cases (quick look)")
     d.set_defaults(func=_dataset)
 

@@ -56,8 +56,8 @@ import numpy as np
 from sklearn.tree import DecisionTreeRegressor
 
 from core.exceptions import labels as L
-from core.exceptions.features import (FEATURE_NAMES, FEATURE_VERSION, IMAGE_NAMES, IMAGE_PARTS, features,
-                                     missing_parts)
+from core.exceptions.features import FEATURE_VERSION
+from core.exceptions.tasks import CONTEXT_TASKS, PEG, ContextTask, context_task
 
 MODEL_VERSION = 2  # 2: level 3 by MagnitudeRegression
 W0 = 0.75
@@ -74,16 +74,14 @@ MAG_MIN_ROWS = 8  # training examples of a class with the feature in view that a
 MAG_SIGMA_MIN = 0.05  # mm: floor of a map's leave-one-out σ (no map is trusted to better than this)
 
 
-_IMAGE_IDX = np.array([FEATURE_NAMES.index(n) for n in IMAGE_NAMES])
-
 
 class ModelFileError(ValueError):
     """A model file is missing or does not fit this code; the message says what to run."""
 
 
-def class_weights(w0: float = W0) -> np.ndarray:
-    """(L,) w(c) = w0^depth(c) over labels.CLASSES."""
-    return w0 ** L.DEPTH.astype(float)
+def class_weights(w0: float = W0, h: L.Hierarchy = L.PEG) -> np.ndarray:
+    """(L,) w(c) = w0^depth(c) over ``h.CLASSES``."""
+    return w0 ** h.DEPTH.astype(float)
 
 
 def _floor(name: str) -> float:
@@ -123,8 +121,8 @@ class MagnitudeRegression:
     σ in mm, standardised training range); features are columns of the matrix given to
     :meth:`fit` and :meth:`predict`."""
 
-    def __init__(self, top_k: int = MAG_TOP_K, degree: int = MAG_DEGREE):
-        self.top_k, self.degree = top_k, degree
+    def __init__(self, top_k: int = MAG_TOP_K, degree: int = MAG_DEGREE, h: L.Hierarchy = L.PEG):
+        self.top_k, self.degree, self.h = top_k, degree, h
         self.maps: dict[str, list[tuple]] = {}
         #: per level-2 class: the leave-one-out RMS error of the combined estimate on its training examples, mm
         self.sigma: dict[str, float] = {}
@@ -133,12 +131,13 @@ class MagnitudeRegression:
         """X (n, F) features (NaN: missing), Y (n, L) label vectors."""
         X, Y = np.asarray(X, float), np.asarray(Y)
         self.maps, self.sigma = {}, {}
-        for c2 in L.LEVEL2:
-            kids = [c for c in L.LEVEL3 if L.PARENT[c] == c2]
-            rows = np.flatnonzero(Y[:, [L.INDEX[c] for c in kids]].sum(axis=1) > 0)
+        h = self.h
+        for c2 in h.LEVEL2:
+            kids = [c for c in h.LEVEL3 if h.PARENT[c] == c2]
+            rows = np.flatnonzero(Y[:, [h.INDEX[c] for c in kids]].sum(axis=1) > 0)
             if len(rows) < MAG_MIN_ROWS:
                 continue
-            mm = np.array([abs(L.signed_mm(kids[int(np.argmax(Y[i, [L.INDEX[c] for c in kids]]))])[1])
+            mm = np.array([abs(L.signed_mm(kids[int(np.argmax(Y[i, [h.INDEX[c] for c in kids]]))])[1])
                            for i in rows], float)
             fits = [m for m in (self._fit_one(j, X[rows, j], mm) for j in range(X.shape[1])) if m is not None]
             fits = sorted(fits, key=lambda m: m[0][4])[:self.top_k]
@@ -195,10 +194,13 @@ class MagnitudeRegression:
 
 
 class PCTEnsemble:
-    def __init__(self, n_trees: int = N_TREES, w0: float = W0, seed: int = 0, feature_mask=None):
+    def __init__(self, n_trees: int = N_TREES, w0: float = W0, seed: int = 0, feature_mask=None,
+                 task: ContextTask = PEG):
         self.n_trees, self.w0, self.seed = n_trees, w0, seed
-        #: indices of FEATURE_NAMES used (F/T only, vision only, both)
-        self.feature_idx = np.arange(len(FEATURE_NAMES)) if feature_mask is None else np.flatnonzero(feature_mask)
+        #: the task's hierarchy and feature set (core/exceptions/tasks.py)
+        self.task, self.h, self.fs = task, task.hierarchy, task.features
+        #: indices of the task's feature names used (F/T only, vision only, both)
+        self.feature_idx = np.arange(len(self.fs.names)) if feature_mask is None else np.flatnonzero(feature_mask)
         self.trees: list[DecisionTreeRegressor] = []
         self.means: dict[str, np.ndarray] | None = None
         self.lo = self.hi = None
@@ -231,9 +233,9 @@ class PCTEnsemble:
         return trees
 
     def fit(self, X: np.ndarray, Y: np.ndarray, means: dict[str, np.ndarray] | None = None) -> "PCTEnsemble":
-        """X (n, len(FEATURE_NAMES)) with NaN for missing; Y (n, L) binary label vectors."""
+        """X (n, len(task features)) with NaN for missing; Y (n, L) binary label vectors."""
         X = np.asarray(X, float)[:, self.feature_idx]
-        Ys = np.asarray(Y, float) * np.sqrt(class_weights(self.w0))
+        Ys = np.asarray(Y, float) * np.sqrt(class_weights(self.w0, self.h))
         self.tree_cols = None
         first = self._grow(X, Ys)  # on all features: which ones matter (module docstring)
         if X.shape[1] > TREE_FEATURES:
@@ -243,7 +245,7 @@ class PCTEnsemble:
         else:
             self.trees = first
         self.means = means
-        self.magnitude = MagnitudeRegression().fit(X, Y)
+        self.magnitude = MagnitudeRegression(h=self.h).fit(X, Y)
         with warnings.catch_warnings():  # a feature missing in every example: no support to test
             warnings.simplefilter("ignore", RuntimeWarning)
             lo, hi = np.nanmin(X, axis=0), np.nanmax(X, axis=0)
@@ -254,8 +256,8 @@ class PCTEnsemble:
         # training examples of x (an inserted peg and one resting on the board differ a lot)
         self.class_support = {}
         Y = np.asarray(Y)
-        for c in L.LEVEL1:
-            rows = Y[:, L.INDEX[c]] > 0
+        for c in self.h.LEVEL1:
+            rows = Y[:, self.h.INDEX[c]] > 0
             if rows.sum() >= 3:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)
@@ -263,7 +265,7 @@ class PCTEnsemble:
         return self
 
     def _widen(self, lo, hi):
-        names = [FEATURE_NAMES[i] for i in self.feature_idx]
+        names = [self.fs.names[i] for i in self.feature_idx]
         pad = SUPPORT_WIDEN * np.nan_to_num(hi - lo) + np.array([_floor(nm) for nm in names])
         return lo - pad, hi + pad
 
@@ -275,33 +277,34 @@ class PCTEnsemble:
             X = X[:, self.tree_cols]
         X = np.ascontiguousarray(X, dtype=np.float32)
         P = np.mean([t.predict(X, check_input=False) for t in self.trees], axis=0).reshape(len(X), -1)
-        P = P / np.sqrt(class_weights(self.w0))
-        for c, parent in L.PARENT.items():  # classes are ordered parents first
+        P = P / np.sqrt(class_weights(self.w0, self.h))
+        for c, parent in self.h.PARENT.items():  # classes are ordered parents first
             if parent is not None:
-                i, j = L.INDEX[c], L.INDEX[parent]
+                i, j = self.h.INDEX[c], self.h.INDEX[parent]
                 P[:, i] = np.minimum(P[:, i], P[:, j])
         return np.clip(P, 0.0, 1.0)
 
     def decide(self, p: np.ndarray, x: np.ndarray | None = None) -> Context:
         """The label path and the rest of :class:`Context` from one probability vector."""
-        idx1 = [L.INDEX[c] for c in L.LEVEL1]
-        l1 = L.LEVEL1[int(np.argmax(p[idx1]))]
-        c1 = float(p[L.INDEX[l1]])
+        h = self.h
+        idx1 = [h.INDEX[c] for c in h.LEVEL1]
+        l1 = h.LEVEL1[int(np.argmax(p[idx1]))]
+        c1 = float(p[h.INDEX[l1]])
         l2 = l3 = ""
         c2 = c3 = math.nan
         mag = None
-        if l1 != "no_error":
-            kids = [c for c in L.LEVEL2 if L.PARENT[c] == l1]
-            l2 = kids[int(np.argmax([p[L.INDEX[c]] for c in kids]))]
-            c2 = float(p[L.INDEX[l2]])
-            kids3 = [c for c in L.LEVEL3 if L.PARENT[c] == l2]  # ordered by magnitude, 1 … 10 mm
-            p3 = np.array([p[L.INDEX[c]] for c in kids3])
+        if l1 in ("x", "y"):  # no_error and bad_part are leaves
+            kids = [c for c in h.LEVEL2 if h.PARENT[c] == l1]
+            l2 = kids[int(np.argmax([p[h.INDEX[c]] for c in kids]))]
+            c2 = float(p[h.INDEX[l2]])
+            kids3 = [c for c in h.LEVEL3 if h.PARENT[c] == l2]  # ordered by magnitude, 1 … 10 mm
+            p3 = np.array([p[h.INDEX[c]] for c in kids3])
             # the magnitudes are ordered: the class of least expected |error| in mm is the median of
             # the level-3 distribution (argmax, the 0-1 loss's choice, measured 0.07-0.1 lower at
             # level 3 on the peg A data set: reports/exception-context.md)
             cum = np.cumsum(p3)
             l3 = kids3[int(np.searchsorted(cum, 0.5 * cum[-1]))] if cum[-1] > 0 else kids3[int(np.argmax(p3))]
-            c3 = float(p[L.INDEX[l3]])
+            c3 = float(p[h.INDEX[l3]])
             if p3.sum() > 0:
                 mm = np.array([L.signed_mm(c)[1] for c in kids3])  # signed, mm
                 mag = float((p3 * mm).sum() / p3.sum()) * 1e-3
@@ -324,39 +327,39 @@ class PCTEnsemble:
             lo, hi = self.class_support.get(l1, (self.lo, self.hi))
             out = np.flatnonzero(~np.isnan(xs) & ((xs < lo) | (xs > hi)))
             for i in out:
-                why.append(f"{FEATURE_NAMES[self.feature_idx[i]]} = {xs[i]:.4g} outside the training "
+                why.append(f"{self.fs.names[self.feature_idx[i]]} = {xs[i]:.4g} outside the training "
                            f"support of {l1} [{lo[i]:.4g}, {hi[i]:.4g}]")
             if self.always_present is not None:
                 gone = np.flatnonzero(np.isnan(xs) & self.always_present)
                 if len(gone):
                     why.append(f"{len(gone)} feature(s) missing that training always had, e.g. "
-                               f"{FEATURE_NAMES[self.feature_idx[gone[0]]]}")
+                               f"{self.fs.names[self.feature_idx[gone[0]]]}")
         path = " / ".join(v for v in (l1, l2, l3) if v)
         return Context(path, (l1, l2, l3), (c1, c2, c3), mag, bool(why), why,
-                       {c: float(p[i]) for i, c in enumerate(L.CLASSES) if p[i] > 0.01})
+                       {c: float(p[i]) for i, c in enumerate(h.CLASSES) if p[i] > 0.01})
 
     def classify(self, record) -> Context:
         """Features of one :class:`core.exceptions.record.ExceptionRecord` → its context. A frame
         from another camera than the model's, or parts of interest not in view, leave their image
         features missing (the F/T features classify) and :attr:`Context.notes` says so."""
-        return self.classify_features(record, features(record, self.means))
+        return self.classify_features(record, self.fs.features(record, self.means))
 
     def parts_always_seen(self) -> set[str]:
         """The parts of interest that training frames had in view (in ≥ PRESENT_MIN of them: the
         segmentation misses a part now and then): their missing is news."""
         seen = self.presence if self.presence is not None else self.always_present
         if seen is None:
-            return set(IMAGE_PARTS)
-        names = [FEATURE_NAMES[i] for i in self.feature_idx]
-        return {p for p in IMAGE_PARTS if f"{p}_cx" in names and seen[names.index(f"{p}_cx")] >= PRESENT_MIN}
+            return set(self.fs.image_parts)
+        names = [self.fs.names[i] for i in self.feature_idx]
+        return {p for p in self.fs.image_parts if f"{p}_cx" in names and seen[names.index(f"{p}_cx")] >= PRESENT_MIN}
 
     def classify_features(self, record, x: np.ndarray) -> Context:
         """:meth:`classify` with the record's features ``x`` already computed (changed in place
         where they cannot be used)."""
-        notes = observation_notes(record, self.meta.get("camera"), self.parts_always_seen())
+        notes = observation_notes(record, self.meta.get("camera"), self.parts_always_seen(), self.fs.image_parts)
         fr = record.frame
         if fr is not None and fr.camera != self.meta.get("camera", fr.camera):
-            x[_IMAGE_IDX] = math.nan
+            x[[self.fs.names.index(n) for n in self.fs.image_names]] = math.nan
         model = self
         if notes and self.fallback is not None:
             # a part of interest the training frames always had is missing: trees route a missing
@@ -375,13 +378,13 @@ class PCTEnsemble:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {**self.meta, "version": MODEL_VERSION, "feature_version": FEATURE_VERSION,
                 "sklearn": sklearn.__version__, "w0": self.w0,
-                "n_trees": self.n_trees, "features": [FEATURE_NAMES[i] for i in self.feature_idx],
-                "classes": list(L.CLASSES), "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+                "n_trees": self.n_trees, "features": [self.fs.names[i] for i in self.feature_idx],
+                "classes": list(self.h.CLASSES), "context_task": self.task.name, "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         tmp = path.with_suffix(path.suffix + ".tmp")
         blob = self._blob(meta)
         if self.fallback is not None:
             blob["fallback"] = self.fallback._blob({**self.fallback.meta, "n_trees": self.fallback.n_trees,
-                                                    "w0": self.fallback.w0})
+                                                    "w0": self.fallback.w0, "context_task": self.fallback.task.name})
         joblib.dump(blob, tmp, compress=3)
         tmp.replace(path)
         return path
@@ -400,9 +403,7 @@ class PCTEnsemble:
         features of another version, is refused with one :class:`ModelFileError` naming the file
         and what to run."""
         path = Path(path)
-        obj = (task or "insertion_A").rsplit("_", 1)[-1]
-        fix = (f"run `reconcell dataset exceptions --out DATA --object {obj}` then `reconcell exceptions train "
-               f"--data DATA --out {path}`")
+        fix = fix_command(task, path)
         if not path.exists():
             raise ModelFileError(f"exception-context model {path} not found; {fix}")
         import joblib
@@ -412,8 +413,15 @@ class PCTEnsemble:
         except Exception as e:  # a truncated, foreign or unpicklable file
             raise ModelFileError(f"exception-context model {path} is unreadable ({type(e).__name__}: {e}); "
                                  f"{fix}") from None
-        if meta.get("version") != MODEL_VERSION or meta.get("classes") != list(L.CLASSES) or \
-                not set(meta.get("features", [])) <= set(FEATURE_NAMES):
+        if task is not None and meta.get("task") not in (None, task) and \
+                context_task(meta.get("task")) is not context_task(task):
+            # a model of another task (the ring's for a peg's, or the reverse): its classes and
+            # features differ too; say which task it is for, not just "incompatible"
+            raise ModelFileError(f"exception-context model {path} was trained for task {meta.get('task')!r}, "
+                                 f"not {task!r}; {fix}")
+        ct = CONTEXT_TASKS.get(meta.get("context_task", "peg"))
+        if meta.get("version") != MODEL_VERSION or ct is None or meta.get("classes") != list(ct.hierarchy.CLASSES) or \
+                not set(meta.get("features", [])) <= set(ct.features.names):
             raise ModelFileError(f"exception-context model {path} is incompatible with this code (model "
                                  f"version {meta.get('version')!r}, this code reads {MODEL_VERSION}; or its "
                                  f"classes/features differ); {fix}")
@@ -435,7 +443,7 @@ class PCTEnsemble:
     @classmethod
     def _from_blob(cls, blob: dict) -> "PCTEnsemble":
         meta = blob["meta"]
-        m = cls(meta["n_trees"], meta["w0"], blob["seed"])
+        m = cls(meta["n_trees"], meta["w0"], blob["seed"], task=CONTEXT_TASKS[meta.get("context_task", "peg")])
         m.feature_idx = np.asarray(blob["feature_idx"])
         m.trees, m.lo, m.hi, m.meta = blob["trees"], blob["lo"], blob["hi"], meta
         m.always_present = blob.get("always_present")
@@ -451,16 +459,26 @@ def _normal_cdf(z: float) -> float:
     return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
 
 
-def observation_notes(record, camera: str | None = None, expected: set[str] | None = None) -> list[str]:
+def fix_command(task: str | None, path) -> str:
+    """What to run for a model of scene task ``task`` (None: insertion_A) saved at ``path``."""
+    what = "--task ring" if task == "ring" else f"--object {(task or 'insertion_A').rsplit('_', 1)[-1]}"
+    return (f"run `reconcell dataset exceptions --out DATA {what}` then `reconcell exceptions train "
+            f"--data DATA --out {path}`")
+
+
+def observation_notes(record, camera: str | None = None, expected: set[str] | None = None,
+                      parts: tuple[str, ...] | None = None) -> list[str]:
     """What of a record's observation the classifier cannot use, in words for the operator;
-    ``expected``: the parts whose absence is news (default all parts of interest)."""
+    ``expected``: the parts whose absence is news (default all parts of interest); ``parts``: the
+    task's parts of interest (default the peg-in-hole's)."""
     fr = record.frame
     if fr is None:
         return ["no camera frame: classified on force/torque and pose only"]
     if camera is not None and fr.camera != camera:
         return [f"the frame is from camera {fr.camera!r}, the model's is {camera!r}: image features not used, "
                 f"classified on force/torque and pose only"]
-    gone = [p for p in missing_parts(record) if expected is None or p in expected]
+    from core.exceptions.features import IMAGE_PARTS, missing_parts
+    gone = [p for p in missing_parts(record, parts or IMAGE_PARTS) if expected is None or p in expected]
     if not gone:
         return []
     words = ", ".join(gone)
@@ -468,8 +486,8 @@ def observation_notes(record, camera: str | None = None, expected: set[str] | No
             f"image features missing, classified on force/torque and pose only"]
 
 
-def label_matrix(labels: list[L.Labels]) -> np.ndarray:
-    return np.array([lab.vector() for lab in labels]).reshape(len(labels), len(L.CLASSES))
+def label_matrix(labels: list[L.Labels], h: L.Hierarchy = L.PEG) -> np.ndarray:
+    return np.array([lab.vector(h) for lab in labels]).reshape(len(labels), len(h.CLASSES))
 
 
 def meta_json(m: PCTEnsemble) -> str:

@@ -24,6 +24,16 @@ Besides the 180 entries, ``novel`` entries hold exceptions of kinds the classifi
 trained on: a grasp offset (peg shifted 2–4 mm or turned 0.05–0.12 rad) and a deformed part (lower
 half bent 0.06–0.15 rad), without fixture offset.
 
+The copper ring (A.4 §3.3; ``--task ring``, object name ``ring``): the ``ring_insertion`` skill
+(core/skills/ring_insertion.py) aims at the pallet's seat plus a target error of −10…10 mm in x
+*or* y (base axes, 1 mm steps; the paper's 1–3 mm widened to the peg-in-hole's range), each tried
+:data:`RING_REPEATS` times, plus :data:`RING_SUCCESSES` runs without error and
+:data:`RING_BAD_PARTS` with a bad (deformed) ring — one lug bent outward by 0.08–0.3 rad
+(models/tools.py ``ring_builder``), the level-1 class ``bad_part``. Repeats differ by the same
+start-pose jitter, the ring's grasp jitter in the gripper (``GRASP_JITTER_*``) and the sensor
+model, as above. The record's task frame is the skill's (wrong) target: the robot does not know
+its error. No novel kinds for the ring.
+
 Format (version 2): ``DIR/exceptions_<object>.parquet``, one row per entry, frames as flat
 arrays (``frame_h`` × ``frame_w``), ``label_l1/l2/l3`` the hierarchy's classes ("" below a leaf);
 the Parquet schema metadata holds ``reconcell.version``, the seed and the noise. Load it with
@@ -62,13 +72,20 @@ GRASP_JITTER_RAD = 5e-4
 START_Q_JITTER_RAD = 2e-3
 MAX_ATTEMPTS = 3
 SKILL_PARAMS = {"a_rz": 0.5, "f_search_stop": 10.0}
+RING = "ring"  # the object name of the copper ring's data set
+TRAIN_KINDS = ("offset", "success", "bad_part")
+RING_REPEATS = 3
+RING_SUCCESSES = 30
+RING_BAD_PARTS = 30
+RING_BEND_RAD = (0.08, 0.3)
+RING_SKILL_PARAMS = {"f_search_stop": 10.0}
 
 
 @dataclass(frozen=True)
 class Case:
     index: int
     object: str
-    kind: str  # "offset" | "success" | "grasp" | "deformed"
+    kind: str  # "offset" | "success" | "grasp" | "deformed" | "bad_part" (the ring)
     dx: float  # board offset, base x, m
     dy: float
     repeat: int
@@ -78,7 +95,10 @@ class Case:
 
 
 def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
-    """The 180 cases of A.4 §3.2 and ``novel`` cases of unseen kinds, in a fixed order."""
+    """The 180 cases of A.4 §3.2 and ``novel`` cases of unseen kinds, in a fixed order (``obj``
+    ``ring``: the ring's cases, :func:`plan_ring`)."""
+    if obj == RING:
+        return plan_ring(seed)
     ss = np.random.SeedSequence(seed)
     cases: list[tuple] = []
     for axis in ("x", "y"):
@@ -104,6 +124,25 @@ def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
             for i, ((k, dx, dy, r, g, b), s) in enumerate(zip(cases, seeds))]
 
 
+def plan_ring(seed: int = 0) -> list[Case]:
+    """The copper ring's cases (module docstring), in a fixed order."""
+    ss = np.random.SeedSequence([seed, 3])
+    cases: list[tuple] = []
+    for axis in ("x", "y"):
+        for mm in OFFSETS_MM:
+            for r in range(RING_REPEATS):
+                d = mm * 1e-3
+                cases.append(("offset", d if axis == "x" else 0.0, d if axis == "y" else 0.0, r, 0.0))
+    for r in range(RING_SUCCESSES):
+        cases.append(("success", 0.0, 0.0, r, 0.0))
+    rng = np.random.default_rng(ss.spawn(1)[0])
+    for r in range(RING_BAD_PARTS):  # which lug (the sign) and how far it is bent
+        cases.append(("bad_part", 0.0, 0.0, r, float(rng.choice([-1, 1]) * rng.uniform(*RING_BEND_RAD))))
+    seeds = ss.spawn(len(cases) + 1)[1:]
+    return [Case(i, RING, k, dx, dy, r, int(s.generate_state(1)[0]), bend=b)
+            for i, ((k, dx, dy, r, b), s) in enumerate(zip(cases, seeds))]
+
+
 def run_case(case: Case) -> dict:
     """Simulate one case; returns its Parquet row (a dict). An attempt whose outcome contradicts
     its kind (an error-free run that fails, an offset run that succeeds) is repeated with new
@@ -113,7 +152,7 @@ def run_case(case: Case) -> dict:
         seed = case.seed if k == 0 else int(np.random.SeedSequence([case.seed, k]).generate_state(1)[0])
         row = _attempt(case, seed)
         want = "succeeded" if case.kind == "success" else "failed"
-        if case.kind not in ("offset", "success") or row["outcome"] == want:
+        if case.kind not in ("offset", "success", "bad_part") or row["outcome"] == want:
             break
     row["attempts"] = k + 1
     return row
@@ -131,14 +170,21 @@ def simulate_case(case: Case, seed: int) -> tuple[ExceptionRecord, Labels, str, 
     jit = rng.normal(0.0, [GRASP_JITTER_M, GRASP_JITTER_M, GRASP_JITTER_RAD])
     q_jit = rng.normal(0.0, START_Q_JITTER_RAD, size=7)
     g = case.grasp
+    ring = case.object == RING
+    deformed = case.kind in ("deformed", "bad_part")
     fault = ToolFault(dx=float(jit[0] + g[0]), dy=float(jit[1] + g[1]), rx=g[2], ry=g[3], rz=float(jit[2] + g[4]),
-                      part="deformed" if case.kind == "deformed" else "nominal", bend=case.bend)
-    scene = SceneConfig.for_task(f"insertion_{case.object}").with_offset("peg_board", case.dx, case.dy)
+                      part="deformed" if deformed else "nominal", bend=case.bend)
+    if ring:  # the robot's target is wrong, not the pallet's place (A.4 §3.3)
+        scene = SceneConfig.for_task("ring")
+        skill, params = "ring_insertion", {**RING_SKILL_PARAMS, "target_dx": case.dx, "target_dy": case.dy}
+    else:
+        scene = SceneConfig.for_task(f"insertion_{case.object}").with_offset("peg_board", case.dx, case.dy)
+        skill, params = "insertion", {"object": case.object, **SKILL_PARAMS}
     scene = scene.with_tool_fault(fault)
     sensors = SensorConfig().with_seed(int(rng.integers(2**31)))  # this attempt's own sensor noise
     sim = Simulator(scene, SimOptions(camera=CameraConfig(rate_hz=0), sensors=sensors, record_telemetry=False))
     sim.set_qpos(sim.data.qpos[:7] + q_jit)
-    prog = get_skill("insertion").make_program(parse_params("insertion", {"object": case.object, **SKILL_PARAMS}))
+    prog = get_skill(skill).make_program(parse_params(skill, params))
     sim.set_program(prog)
     w0 = time.process_time()
     n_max = int((prog.t_max + 1.0) / sim.dt)
@@ -149,7 +195,11 @@ def simulate_case(case: Case, seed: int) -> tuple[ExceptionRecord, Labels, str, 
     cpu = time.process_time() - w0
     outcome = prog.status()
     reason = "succeeded" if outcome == "succeeded" else (prog.failure_reason or (sim.fault.reason if sim.fault else "timeout"))
-    rec = make_record(sim, prog, reason=reason)
+    faults = None
+    if ring:  # the injected target error, beside the scene's (ground truth, as the peg's fixture offset)
+        sc = sim.scene
+        faults = {"fixture_offsets": {}, "target_error": [case.dx, case.dy], "tool_fault": sc.tool_fault.to_dict()}
+    rec = make_record(sim, prog, reason=reason, faults=faults)
     lab = labels_for_offset(case.dx, case.dy) if case.kind in ("offset", "success") else Labels(case.kind, "", "")
     return rec, lab, outcome, cpu
 
@@ -180,12 +230,14 @@ def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 
     import pyarrow.parquet as pq
     from tqdm import tqdm
 
-    if obj not in ("A", "B", "C", "D"):
+    if obj not in ("A", "B", "C", "D", RING):
         raise ValueError(f"--object must be one of A, B, C, D, got {obj!r}")
     if workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
     cases = plan(obj, seed, novel)
     if limit is not None:
+        if limit < 1:
+            raise ValueError(f"--limit must be ≥ 1, got {limit}")
         cases = cases[:limit]
     rows: list[dict | None] = [None] * len(cases)
     load0 = os.getloadavg()[0]
@@ -211,7 +263,8 @@ def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 
             "reconcell.cpu_time_s": f"{sum(r.get('cpu_time', 0.0) for r in rows):.1f}",
             "reconcell.noise": json.dumps({"start_q_jitter_rad": START_Q_JITTER_RAD, "grasp_jitter_m": GRASP_JITTER_M, "grasp_jitter_rad": GRASP_JITTER_RAD,
                                            "sensors": "core.cell.sensors.SensorConfig(), seeded per attempt"}),
-            "reconcell.skill_params": json.dumps(SKILL_PARAMS)}
+            "reconcell.skill_params": json.dumps(RING_SKILL_PARAMS if obj == RING else SKILL_PARAMS),
+            "reconcell.task": RING if obj == RING else f"insertion_{obj}"}
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -240,6 +293,15 @@ class Dataset:
 
     def __len__(self) -> int:
         return len(self.records)
+
+    @property
+    def task(self) -> str:
+        """The scene task the entries ran (``insertion_A`` …, ``ring``)."""
+        return self.meta.get("reconcell.task") or f"insertion_{self.meta.get('reconcell.object', 'A')}"
+
+    def train_set(self) -> "Dataset":
+        """The entries of the kinds a model is trained on (not the novel kinds)."""
+        return self.select([k in TRAIN_KINDS for k in self.kind])
 
 
 def load_dataset(path: str | Path) -> Dataset:
@@ -308,10 +370,21 @@ def load_dataset(path: str | Path) -> Dataset:
 
 
 def main(args) -> int:
-    """CLI entry (``reconcell dataset exceptions``)."""
-    objs = [o.strip() for o in args.object.split(",") if o.strip()]
+    """CLI entry (``reconcell dataset exceptions``); ``--task ring`` makes the ring's data set."""
+    task = getattr(args, "task", "peg")
+    if task == RING:
+        if args.object not in (None, ""):
+            raise ValueError("--object is for the peg-in-hole task; the ring's data set (--task ring) has no object")
+        if args.novel not in (None, 0):
+            raise ValueError("--novel: the ring's data set has no novel kinds; leave --novel out with --task ring")
+        t0 = time.perf_counter()
+        path = generate(args.out, RING, seed=args.seed, workers=args.workers, novel=0, limit=args.limit)
+        print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+        return 0
+    objs = [o.strip() for o in (args.object or "A").split(",") if o.strip()]
     for o in objs:
         t0 = time.perf_counter()
-        path = generate(args.out, o, seed=args.seed, workers=args.workers, novel=args.novel, limit=args.limit)
+        path = generate(args.out, o, seed=args.seed, workers=args.workers,
+                        novel=12 if args.novel is None else args.novel, limit=args.limit)
         print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -18,40 +18,49 @@ from sklearn.model_selection import KFold
 
 from core.exceptions import labels as L
 from core.exceptions.context import Context, PCTEnsemble, label_matrix
-from core.exceptions.features import (DIFF_IDX, FEATURE_NAMES, FT_NAMES, IMAGE_NAMES, diff_features, feature_matrix,
-                                     mean_masks)
-
-FEATURE_SETS = {
-    "ft": np.array([n in FT_NAMES for n in FEATURE_NAMES]),
-    "vision": np.array([n in IMAGE_NAMES for n in FEATURE_NAMES]),
-    "both": np.ones(len(FEATURE_NAMES), bool),
-}
+from core.exceptions.tasks import PEG, ContextTask
 
 
-def fit(records, labels, feature_set: str = "both", seed: int = 0) -> PCTEnsemble:
+def feature_sets(task: ContextTask = PEG) -> dict[str, np.ndarray]:
+    """The modalities' column masks over ``task``'s features: F/T only, vision only, both."""
+    fs = task.features
+    return {"ft": np.array([n in fs.ft_names for n in fs.names]),
+            "vision": np.array([n in fs.image_names for n in fs.names]),
+            "both": np.ones(len(fs.names), bool)}
+
+
+FEATURE_SETS = feature_sets(PEG)
+
+
+def fit(records, labels, feature_set: str = "both", seed: int = 0, task: ContextTask = PEG) -> PCTEnsemble:
     """Mean masks from the error-free examples, features, and the ensemble on them."""
-    means = mean_masks([r for r, lab in zip(records, labels) if lab.l1 == "no_error"])
-    X = feature_matrix(records, means)
-    return PCTEnsemble(seed=seed, feature_mask=FEATURE_SETS[feature_set]).fit(X, label_matrix(labels), means)
+    fs = task.features
+    means = fs.mean_masks([r for r, lab in zip(records, labels) if lab.l1 == "no_error"])
+    X = fs.matrix(records, means)
+    return PCTEnsemble(seed=seed, feature_mask=feature_sets(task)[feature_set], task=task).fit(
+        X, label_matrix(labels, task.hierarchy), means)
 
 
 def predict(model: PCTEnsemble, records) -> list[Context]:
-    X = feature_matrix(records, model.means)
+    X = model.fs.matrix(records, model.means)
     P = model.predict_proba(X)
     return [model.decide(p, x) for p, x in zip(P, X)]
 
 
-def cross_validate(records, labels, feature_set: str, folds: int = 10, seed: int = 0) -> tuple[list[Context], float]:
+def cross_validate(records, labels, feature_set: str, folds: int = 10, seed: int = 0,
+                   task: ContextTask = PEG) -> tuple[list[Context], float]:
     """Out-of-fold predictions for every example (shuffled k-fold) and the wall time, s."""
     t0 = time.perf_counter()
+    fs = task.features
     out: list[Context | None] = [None] * len(records)
-    X0 = feature_matrix(records, None)  # all but the difference features, which need the fold's means
-    Y = label_matrix(labels)
+    X0 = fs.matrix(records, None)  # all but the difference features, which need the fold's means
+    Y = label_matrix(labels, task.hierarchy)
+    mask = feature_sets(task)[feature_set]
     for k, (tr, te) in enumerate(KFold(folds, shuffle=True, random_state=seed).split(records)):
-        means = mean_masks([records[i] for i in tr if labels[i].l1 == "no_error"])
+        means = fs.mean_masks([records[i] for i in tr if labels[i].l1 == "no_error"])
         X = X0.copy()
-        X[:, DIFF_IDX] = np.array([diff_features(r, means) for r in records])
-        m = PCTEnsemble(seed=seed + k, feature_mask=FEATURE_SETS[feature_set]).fit(X[tr], Y[tr], means)
+        X[:, fs.diff_idx] = np.array([fs.diff_features(r, means) for r in records])
+        m = PCTEnsemble(seed=seed + k, feature_mask=mask, task=task).fit(X[tr], Y[tr], means)
         P = m.predict_proba(X[te])
         for i, p, x in zip(te, P, X[te]):
             out[i] = m.decide(p, x)
@@ -59,7 +68,7 @@ def cross_validate(records, labels, feature_set: str, folds: int = 10, seed: int
 
 
 def accuracy(preds: list[Context], labels) -> dict[str, float]:
-    err = [i for i, lab in enumerate(labels) if lab.l1 != "no_error"]
+    err = [i for i, lab in enumerate(labels) if lab.l2]  # the x and y errors (no_error, bad_part: leaves)
     a1 = np.mean([p.levels[0] == lab.l1 for p, lab in zip(preds, labels)])
     a2 = np.mean([preds[i].levels[1] == labels[i].l2 for i in err]) if err else math.nan
     a3 = np.mean([preds[i].levels[2] == labels[i].l3 for i in err]) if err else math.nan

@@ -250,7 +250,7 @@ def board_edge_features(table: np.ndarray, fixture: np.ndarray, x0: float = 0.0)
     return np.array([_trimmed_mean(te) + x0, _trimmed_mean(f_start) + x0, float(np.mean(np.maximum(f_start - te, 0)))])
 
 
-def mean_masks(records: list[ExceptionRecord]) -> dict[str, np.ndarray]:
+def mean_masks(records: list[ExceptionRecord], parts: tuple[str, ...] = IMAGE_PARTS) -> dict[str, np.ndarray]:
     """eq. 8: element-wise mean mask per part over error-free examples with a frame, over the
     examples in which the part was segmented (a missed detection says nothing of where the part
     is; with it, no pixel's mean is 1 and eq. 9 would keep every pixel of the mask)."""
@@ -261,18 +261,18 @@ def mean_masks(records: list[ExceptionRecord]) -> dict[str, np.ndarray]:
     if any(f.parts.shape != shape for f in frames):
         raise ValueError("error-free frames differ in resolution; mean masks need one resolution")
     out = {}
-    for p in IMAGE_PARTS:
+    for p in parts:
         seen = [m for m in (f.mask(p) for f in frames) if m.any()]
         out[p] = np.mean(seen, axis=0) if seen else np.zeros(shape)
     return out
 
 
-def missing_parts(rec: ExceptionRecord) -> list[str]:
+def missing_parts(rec: ExceptionRecord, parts: tuple[str, ...] = IMAGE_PARTS) -> list[str]:
     """The parts of interest not in view in the record's frame (all of them without a frame)."""
     fr = rec.frame
     if fr is None:
-        return list(IMAGE_PARTS)
-    return [p for p in IMAGE_PARTS if not fr.mask(p).any()]
+        return list(parts)
+    return [p for p in parts if not fr.mask(p).any()]
 
 
 def image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) -> np.ndarray:
@@ -295,14 +295,15 @@ def image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) ->
 DIFF_IDX = np.array([i for i, n in enumerate(FEATURE_NAMES) if "_diff_" in n])
 
 
-def diff_features(rec: ExceptionRecord, means: dict[str, np.ndarray]) -> np.ndarray:
+def diff_features(rec: ExceptionRecord, means: dict[str, np.ndarray],
+                  parts: tuple[str, ...] = IMAGE_PARTS) -> np.ndarray:
     """The :data:`DIFF_IDX` columns of :func:`features` alone (cross-validation computes the rest
     once and these per fold, whose error-free examples give the mean masks)."""
-    out = np.full(3 * len(IMAGE_PARTS), math.nan)
+    out = np.full(3 * len(parts), math.nan)
     fr = rec.frame
     if fr is None:
         return out
-    for k, p in enumerate(IMAGE_PARTS):
+    for k, p in enumerate(parts):
         mask, mm = fr.mask(p), means.get(p)
         if not mask.any() or mm is None or mm.shape != mask.shape:
             continue
@@ -320,3 +321,70 @@ def features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) -> np.nd
 
 def feature_matrix(records: list[ExceptionRecord], means: dict[str, np.ndarray] | None) -> np.ndarray:
     return np.array([features(r, means) for r in records]).reshape(len(records), len(FEATURE_NAMES))
+
+
+# ---------------------------------------------------------------------------------------------
+# the copper sliding ring (A.4 §3.3, §3.6): the parts of interest S_int are "the gripper, ring,
+# wings, and ear"; the mold (pallet) and its screws are in view too and are kept as the
+# calibration features §3.6 mentions (with the fixed camera they barely move; the target error
+# moves the ring against them). Per part eq. 3–10 (:func:`part_features`), each of the four parts'
+# centre relative to the mold's, and the edges (:func:`edge_features`) of the ring base and the
+# wings. The lugs (ears) are in view only while the ring is not seated (A.4 Fig. 8): their
+# features are then NaN (missing), which says as much as their values.
+
+RING_IMAGE_PARTS = ("gripper", "ring_base", "wings", "ears", "mold", "screws")
+RING_REL_PARTS = ("gripper", "ring_base", "wings", "ears")
+RING_REL_NAMES = tuple(f"rel_{p}_{a}" for p in RING_REL_PARTS for a in ("dx", "dy"))
+RING_EDGE_PARTS = ("ring_base", "wings")
+RING_EDGE_NAMES = tuple(f"{p}_{f}" for p in RING_EDGE_PARTS for f in _EDGE_FEATURES)
+RING_IMAGE_NAMES = tuple(f"{p}_{f}" for p in RING_IMAGE_PARTS for f in _PART_FEATURES) + RING_REL_NAMES + \
+    RING_EDGE_NAMES
+
+
+def ring_image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) -> np.ndarray:
+    fr = rec.frame
+    if fr is None:
+        return np.full(len(RING_IMAGE_NAMES), math.nan)
+    out = []
+    for p in RING_IMAGE_PARTS:
+        mm = None if means is None else means.get(p)
+        if mm is not None and mm.shape != fr.parts.shape:
+            mm = None
+        out.append(part_features(fr.mask(p), mm, fr.roi_x0, fr.roi_y0))
+    mold = out[RING_IMAGE_PARTS.index("mold")]
+    rel = np.concatenate([out[RING_IMAGE_PARTS.index(p)][:2] - mold[:2] for p in RING_REL_PARTS])
+    edges = [edge_features(fr.mask(p), fr.roi_x0, fr.roi_y0) for p in RING_EDGE_PARTS]
+    return np.concatenate(out + [rel] + edges)
+
+
+class FeatureSet:
+    """One task's features (eq. 11): the F/T modality (:data:`FT_NAMES`, the same for every task)
+    and an image modality over its parts of interest; ``names`` in column order. The peg-in-hole's
+    is the module's functions above (:data:`PEG_FEATURES`), the ring's :data:`RING_FEATURES`."""
+
+    def __init__(self, name: str, image_parts: tuple[str, ...], image_names: tuple[str, ...], image_fn):
+        self.name, self.image_parts, self.image_names, self.image_fn = name, image_parts, image_names, image_fn
+        self.ft_names = FT_NAMES
+        self.names = FT_NAMES + image_names
+        # the eq. 8–10 difference columns, per part (cx, cy, area) in image_parts' order
+        self.diff_idx = np.array([self.names.index(f"{p}_{f}") for p in image_parts
+                                  for f in ("diff_cx", "diff_cy", "diff_area")])
+
+    def features(self, rec: ExceptionRecord, means: dict[str, np.ndarray] | None) -> np.ndarray:
+        return np.concatenate((ft_features(rec), self.image_fn(rec, means)))
+
+    def matrix(self, records: list[ExceptionRecord], means: dict[str, np.ndarray] | None) -> np.ndarray:
+        return np.array([self.features(r, means) for r in records]).reshape(len(records), len(self.names))
+
+    def mean_masks(self, records: list[ExceptionRecord]) -> dict[str, np.ndarray]:
+        return mean_masks(records, self.image_parts)
+
+    def missing_parts(self, rec: ExceptionRecord) -> list[str]:
+        return missing_parts(rec, self.image_parts)
+
+    def diff_features(self, rec: ExceptionRecord, means: dict[str, np.ndarray]) -> np.ndarray:
+        return diff_features(rec, means, self.image_parts)
+
+
+PEG_FEATURES = FeatureSet("peg", IMAGE_PARTS, IMAGE_NAMES, image_features)
+RING_FEATURES = FeatureSet("ring", RING_IMAGE_PARTS, RING_IMAGE_NAMES, ring_image_features)

@@ -29,7 +29,9 @@ not shifted. With ideal sensors (no SensorModel) the depth is exact.
 Segmentation: MuJoCo geom ids per pixel, and the true *part* label image derived from them:
 ``peg`` (the tool's part geoms), ``tool`` (the rest of the tool), ``fixture`` (fixture
 surfaces), ``hole`` (the fixture seen below its top within 50 mm of the task frame origin: the
-inside of the target hole), ``table``. Both are ground truth (``segmentation``,
+inside of the target hole), ``table``; in the ring's scene (A.4 §3.3) the named parts of
+:data:`NAMED_PARTS` over those: ``gripper``, ``mold`` (the pallet), ``screws``, ``ring_base``,
+``wings``, ``ears`` (the lugs: in view only while the ring is not seated). Both are ground truth (``segmentation``,
 ``parts_true``): they judge, they never decide. What the classifier reads is ``parts`` (and
 :meth:`RecordFrame.mask`), the stand-in for the paper's YOLACT instance masks (A.4 §3.5): the
 true labels through :meth:`core.cell.sensors.SensorModel.segmentation` (each part missed with
@@ -53,9 +55,13 @@ from models import cell_camera
 from models.tools import GROUP_TOOL
 from models.workcell import CAMERA_SITE
 
-#: part label values of :attr:`RecordFrame.parts`
-PARTS = ("none", "table", "fixture", "hole", "peg", "tool")
+#: part label values of :attr:`RecordFrame.parts`: the peg-in-hole's, then the copper ring's (A.4
+#: Fig. 8: gripper, mold, screws, ring base, wings, ears), appended so that stored frames keep theirs
+PARTS = ("none", "table", "fixture", "hole", "peg", "tool", "gripper", "mold", "screws", "ring_base", "wings", "ears")
 PART_ID = {name: i for i, name in enumerate(PARTS)}
+#: geom name prefix → part, over the labels above (the ring's gripper, pallet and part, models/)
+NAMED_PARTS = (("ring_gripper", "gripper"), ("ring_mold", "mold"), ("ring_screw", "screws"),
+               ("ring_base", "ring_base"), ("ring_wing", "wings"), ("ring_ear", "ears"))
 #: the stream camera's groups plus the tool's
 RECORD_GEOMGROUP = CAMERA_GEOMGROUP.copy()
 RECORD_GEOMGROUP[GROUP_TOOL] = 1
@@ -162,6 +168,25 @@ def _peg_geoms(m: mujoco.MjModel) -> np.ndarray:
     return _PEG_GEOMS[key]
 
 
+_NAMED: dict[tuple[int, int], np.ndarray] = {}  # (id(model), ngeom) → part id per geom by name (0: none)
+
+
+def _named_parts(m: mujoco.MjModel) -> np.ndarray:
+    key = (id(m), m.ngeom)
+    if key not in _NAMED:
+        if len(_NAMED) > 8:
+            _NAMED.clear()
+        out = np.zeros(m.ngeom, dtype=np.int8)
+        for i in range(m.ngeom):
+            name = m.geom(i).name
+            for prefix, part in NAMED_PARTS:
+                if name.startswith(prefix):
+                    out[i] = PART_ID[part]
+                    break
+        _NAMED[key] = out
+    return _NAMED[key]
+
+
 def _part_labels(m: mujoco.MjModel, geom: np.ndarray, points_base: np.ndarray,
                  task_origin: np.ndarray | None) -> np.ndarray:
     labels = np.zeros(geom.shape, dtype=np.int8)
@@ -182,6 +207,8 @@ def _part_labels(m: mujoco.MjModel, geom: np.ndarray, points_base: np.ndarray,
         labels[is_fixture & below & near] = PART_ID["hole"]
     labels[is_tool] = PART_ID["tool"]
     labels[is_peg] = PART_ID["peg"]
+    named = np.where(hit, _named_parts(m)[gid], 0)
+    labels[named > 0] = named[named > 0]
     return labels
 
 

@@ -1,4 +1,5 @@
-"""The class hierarchy of peg-in-hole exceptions (A.4 §3.7) and binary label vectors.
+"""The class hierarchies of exceptions (A.4 §3.7: peg-in-hole and the copper ring) and binary
+label vectors.
 
 Level 1: ``no_error``, ``x``, ``y`` (the axis of the error); level 2: ``x+ x- y+ y-`` (its
 sign); level 3: ``x+1`` … ``y-10`` (its magnitude in mm). Axes and signs are those of the peg
@@ -12,14 +13,50 @@ from dataclasses import dataclass
 
 import numpy as np
 
-LEVEL1 = ("no_error", "x", "y")
 LEVEL2 = ("x+", "x-", "y+", "y-")
 MAGNITUDES_MM = tuple(range(1, 11))
 LEVEL3 = tuple(f"{s}{m}" for s in LEVEL2 for m in MAGNITUDES_MM)
-CLASSES = LEVEL1 + LEVEL2 + LEVEL3
-DEPTH = np.array([1] * len(LEVEL1) + [2] * len(LEVEL2) + [3] * len(LEVEL3))
-INDEX = {c: i for i, c in enumerate(CLASSES)}
-PARENT = {**{c: None for c in LEVEL1}, **{c: c[0] for c in LEVEL2}, **{c: c[:2] for c in LEVEL3}}
+
+
+class Hierarchy:
+    """One task's class hierarchy: level 1 ``level1`` (the error-free class, the axes x and y,
+    and for the ring a ``bad_part`` leaf), levels 2 and 3 the sign and the magnitude of an x or
+    y error, the same for every task; ``CLASSES`` in label-vector order (parents first)."""
+
+    def __init__(self, name: str, level1: tuple[str, ...]):
+        self.name = name
+        self.LEVEL1, self.LEVEL2, self.LEVEL3 = tuple(level1), LEVEL2, LEVEL3
+        self.CLASSES = self.LEVEL1 + LEVEL2 + LEVEL3
+        self.DEPTH = np.array([1] * len(self.LEVEL1) + [2] * len(LEVEL2) + [3] * len(LEVEL3))
+        self.INDEX = {c: i for i, c in enumerate(self.CLASSES)}
+        self.PARENT = {**{c: None for c in self.LEVEL1}, **{c: c[0] for c in LEVEL2}, **{c: c[:2] for c in LEVEL3}}
+
+    def vector(self, lab: "Labels") -> np.ndarray:
+        v = np.zeros(len(self.CLASSES))
+        for c in (lab.l1, lab.l2, lab.l3):
+            if c:
+                if c not in self.INDEX:
+                    raise ValueError(f"class {c!r} is not in the {self.name} hierarchy")
+                v[self.INDEX[c]] = 1.0
+        return v
+
+    def __reduce__(self):  # pickles (models, worker processes) refer to the one instance by name
+        return (hierarchy, (self.name,))
+
+
+#: peg-in-hole (A.4 §3.2): no error, x, y
+PEG = Hierarchy("peg-in-hole", ("no_error", "x", "y"))
+#: the copper sliding ring (A.4 §3.3, §3.7): no error, bad part, x, y
+RING = Hierarchy("ring", ("no_error", "bad_part", "x", "y"))
+HIERARCHIES = {h.name: h for h in (PEG, RING)}
+
+
+def hierarchy(name: str) -> Hierarchy:
+    return HIERARCHIES[name]
+
+
+# the peg-in-hole's, as module constants (the code written for it reads these)
+LEVEL1, CLASSES, DEPTH, INDEX, PARENT = PEG.LEVEL1, PEG.CLASSES, PEG.DEPTH, PEG.INDEX, PEG.PARENT
 
 
 @dataclass(frozen=True)
@@ -31,15 +68,9 @@ class Labels:
     def path(self) -> str:
         return " / ".join(x for x in (self.l1, self.l2, self.l3) if x)
 
-    def vector(self) -> np.ndarray:
-        """(L,) binary label vector l_k (A.4 §3.7) over :data:`CLASSES`."""
-        v = np.zeros(len(CLASSES))
-        for c in (self.l1, self.l2, self.l3):
-            if c:
-                if c not in INDEX:
-                    raise ValueError(f"class {c!r} is not in the peg-in-hole hierarchy")
-                v[INDEX[c]] = 1.0
-        return v
+    def vector(self, h: Hierarchy = PEG) -> np.ndarray:
+        """(L,) binary label vector l_k (A.4 §3.7) over ``h.CLASSES`` (default the peg-in-hole's)."""
+        return h.vector(self)
 
 
 def labels_for_offset(dx: float, dy: float) -> Labels:
