@@ -115,7 +115,8 @@ def _root_fixture_body(m, body_id, fixture) -> bool:
     """Is body_id the fixture's top body or below it? (Fixture top bodies hang off the world.)"""
     tops = {"peg_board": ("peg_board",), "lid": ("lid_housing",), "screw": ("screw_block",),
             "wiping_surface": ("wiping_surface",), "plate": ("plate",),
-            "hca": ("vise", "hca", "tool_rack")}  # the device in its vise, and the tool rack beside it
+            "hca": ("vise", "hca", "tool_rack"),  # the device in its vise, and the tool rack beside it
+            "ring_pallet": ("ring_pallet",)}
     top = {m.body(name).id for name in tops[fixture]}
     while body_id > 0:
         if body_id in top:

@@ -38,6 +38,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "exception-context": ("core.experiments.exception_context", "run_context"),
     "exception-generalisation": ("core.experiments.exception_context", "run_generalisation"),
     "exception-context-live": ("core.experiments.exception_context_live", "run_live"),
+    "exception-context-ring": ("core.experiments.exception_context_ring", "run_ring"),
     "learning-insertion": ("core.experiments.learning_insertion", "run"),
     "transfer": ("core.experiments.transfer", "run"),
     "clearance-c": ("core.experiments.clearance_c", "run"),

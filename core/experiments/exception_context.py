@@ -79,12 +79,12 @@ def _provenance(name: str, ds: Dataset, workers: int) -> list[str]:
             f"{m.get('reconcell.noise')}."]
 
 
-def _fig_confusion(preds, labels, path: Path, title: str) -> None:
+def _fig_confusion(preds, labels, path: Path, title: str, level1: list[str] | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [("level 1", 1, list(L.LEVEL1)), ("level 2", 2, list(L.LEVEL2)),
+    panels = [("level 1", 1, level1 or list(L.LEVEL1)), ("level 2", 2, list(L.LEVEL2)),
               ("level 3, x", 3, [c for c in L.LEVEL3 if c[0] == "x"]),
               ("level 3, y", 3, [c for c in L.LEVEL3 if c[0] == "y"])]
     fig, axes = plt.subplots(1, 4, figsize=(22, 6), gridspec_kw={"width_ratios": [1, 1.2, 2.6, 2.6]})

@@ -119,6 +119,19 @@ def _context(d: dict) -> tuple[str, str]:
             "both 0.98 / 1.0 / 0.68; F/T only 0.92 / 0.95 / 0.61")
 
 
+def _ring(d: dict) -> tuple[str, str]:
+    def acc(k):
+        a = d["cv10"][k]["accuracy"]
+        return " / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3))
+    return (f"{d['n']} entries, 10-fold: both {acc('both')}; vision only {acc('vision')}; F/T only {acc('ft')}",
+            "both 0.88 / 0.88 / 0.81; vision only 0.85 / 0.85 / 0.62; F/T only 0.81 / 0.77 / 0.77")
+
+
+def _ring_short(d: dict) -> tuple[str, str]:
+    a = d["cv10"]["both"]["accuracy"]
+    return (" / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3)), "0.88 / 0.88 / 0.81")
+
+
 def _generalisation(d: dict) -> tuple[str, str]:
     m = d["magnitude"]
     return (f"direction right {100 * d['direction_l2']:.0f} % of {d['held_out']} held-out ±5 mm cases; magnitude "
@@ -268,6 +281,8 @@ ROWS: list[Row] = [
     Row("task-energy", "D3.3 §3", "CMA-ES learns E_tank(0) of levering and unscrewing", _energy, _energy_short),
     Row("exception-context", "A.4 §4.2", "10-fold CV of the PCT ensemble, levels 1/2/3, per modality", _context,
         _context_short),
+    Row("exception-context-ring", "A.4 §4.2", "the copper ring: 10-fold CV, levels 1/2/3, per modality", _ring,
+        _ring_short),
     Row("exception-generalisation", "A.4 §4.1", "±5 mm left out of training; novelty of unseen kinds",
         _generalisation, _generalisation_short),
     Row("exception-loop", "A.4 §4.3", "the exception loop through the real server and the simulated operator",

@@ -156,6 +156,10 @@ class ExceptionService:
         except Exception as e:
             return None, None, f"unreadable record ({type(e).__name__}: {e})", 0.0
         m = self.model()
+        if m is not None and rec.skill.startswith("ring") != (m.task.name == "ring"):
+            # the peg board's model on a ring's exception (or the reverse): another hierarchy and features
+            return None, None, (f"the exception-context model {self.model_path} is for the {m.task.name} task, "
+                                f"not skill {rec.skill!r}"), 0.0
         try:
             x = features(rec, m.means if m is not None else None)
             feats = {n: (None if not math.isfinite(v) else float(v)) for n, v in zip(FEATURE_NAMES, x)}
@@ -319,9 +323,11 @@ class ExceptionService:
 #: frames kept encoded (the inbox shows the newest; the run page may show older ones)
 FRAME_CACHE = 16
 
-#: RGB tint per part index of core.exceptions.frame.PARTS (none, table, fixture, hole, peg, tool)
+#: RGB tint per part index of core.exceptions.frame.PARTS (none, table, fixture, hole, peg, tool; the
+#: ring's gripper, mold, screws, ring base, wings, ears)
 PART_TINT = np.array([[0, 0, 0], [0.55, 0.55, 0.55], [0.2, 0.45, 0.9], [0.95, 0.6, 0.1],
-                      [0.15, 0.8, 0.3], [0.8, 0.2, 0.7]])
+                      [0.15, 0.8, 0.3], [0.8, 0.2, 0.7], [0.8, 0.2, 0.7], [0.2, 0.45, 0.9],
+                      [0.1, 0.1, 0.5], [0.95, 0.55, 0.2], [0.95, 0.85, 0.2], [0.15, 0.8, 0.3]])
 
 
 def render_frame(depth: np.ndarray, parts: np.ndarray | None, scale: int = 1) -> bytes:

@@ -1,0 +1,129 @@
+"""The copper sliding ring (A.4 §3.3, issue 19): its model builds and steps stably, the
+ring-insertion skill seats it nominally and fails with a recorded exception under a target error
+and under a bad part, the data set's CLI refuses bad input, and the shipped ring model loads for
+the ring and is refused for another task (and the peg's for the ring)."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from core.cell.camera import CameraConfig
+from core.cell.sim import SimOptions, Simulator
+from core.exceptions.cli import DEFAULT_MODEL, RING_MODEL
+from core.exceptions.context import ModelFileError, PCTEnsemble
+from core.exceptions.frame import CELL_D435I
+from core.exceptions.labels import PEG, RING, Labels
+from core.exceptions.record import make_record
+from core.skills.registry import get_skill, parse_params
+from core.skills.ring_insertion import seated_truth
+from models.fixtures import PALLET_BASE, PALLET_LUG, PALLET_TOP, ring_seat_pose
+from models.parts import RING as RING_PART
+from models.tools import ToolFault
+from models.workcell import SceneConfig, build_workcell
+
+
+def _run(params=None, fault=None):
+    scene = SceneConfig.for_task("ring")
+    if fault is not None:
+        scene = scene.with_tool_fault(fault)
+    sim = Simulator(scene, SimOptions(camera=CameraConfig(rate_hz=0), record_telemetry=False))
+    prog = get_skill("ring_insertion").make_program(parse_params("ring_insertion", params or {}))
+    sim.set_program(prog)
+    for _ in range(int((prog.t_max + 1.0) / sim.dt)):
+        sim.tick()
+        if prog.status() != "running" or sim.fault is not None:
+            break
+    return sim, prog
+
+
+@pytest.mark.parametrize("fault", [None, ToolFault(part="deformed", bend=0.25)])
+def test_the_ring_scene_builds_and_steps_stably(fault):
+    scene = SceneConfig.for_task("ring")
+    if fault is not None:
+        scene = scene.with_tool_fault(fault)
+    m = build_workcell(scene)
+    assert m.nq == 9  # the arm's 7 and the two lugs' hinges
+    for name in ("ring_base", "ring_wing0", "ring_ear_lug1", "ring_gripper_palm", "ring_screw3", "ring_mold_base"):
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name) >= 0, name
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, CELL_D435I.site) >= 0  # the fixed camera sees it
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    for _ in range(1500):  # gravity-compensated arm at rest: the sprung lugs must settle, not ring up
+        d.qfrc_applied[:7] = d.qfrc_bias[:7]
+        mujoco.mj_step(m, d)
+    assert np.all(np.isfinite(d.qpos)) and np.abs(d.qvel).max() < 1e-2
+    assert np.abs(d.qpos[7:9]).max() < 5e-3  # the lugs sag by their own weight only (rad)
+
+
+def test_the_ring_gripper_refuses_a_tilted_or_wrong_part():
+    with pytest.raises(ValueError, match="ring gripper"):
+        SceneConfig.for_task("ring").with_tool_fault(ToolFault(rx=0.05))
+
+
+def test_nominal_ring_insertion_seats_the_base_and_both_lugs():
+    sim, prog = _run()
+    assert prog.status() == "succeeded", prog.failure_reason
+    truth = seated_truth(sim)
+    floor = PALLET_BASE + PALLET_LUG  # the seat's floor above the table
+    assert abs(truth["base_bottom_z"] - floor) < 3e-4
+    for k in (0, 1):  # each lug deep in its hole, below the seat floor
+        assert truth[f"lug{k}_tip_z"] < floor - RING_PART.ear_below + 5e-4
+    assert prog.result()["f_axial"] >= prog.params.f_seat
+
+
+def test_a_target_error_fails_with_a_recorded_exception():
+    sim, prog = _run({"target_dx": 0.003})
+    assert prog.status() == "failed" and prog.failure_reason == "search_force_limit"
+    assert seated_truth(sim)["base_bottom_z"] > PALLET_TOP  # the lugs rest on the pallet top
+    rec = make_record(sim, prog)
+    assert rec.reason == "search_force_limit" and rec.skill == "ring_insertion"
+    p_seat, _ = ring_seat_pose()
+    assert np.allclose(rec.p_task_base - p_seat, [0.003, 0.0, 0.0])  # the skill's own (wrong) target
+    fr = rec.frame
+    assert fr.camera == CELL_D435I.name
+    assert fr.mask_true("ears").sum() > 50 and fr.mask_true("mold").sum() > 1000  # lugs in view: not seated
+
+
+def test_a_bad_part_fails_with_a_recorded_exception():
+    sim, prog = _run(fault=ToolFault(part="deformed", bend=0.2))
+    assert prog.status() == "failed" and prog.failure_reason == "search_force_limit"
+    truth = seated_truth(sim)
+    assert truth["lug0_tip_z"] > PALLET_TOP - 5e-4  # the bent lug stands on the pallet, outside its hole
+    rec = make_record(sim, prog)
+    assert rec.faults["tool_fault"]["part"] == "deformed" and rec.frame.mask_true("ears").any()
+
+
+def test_the_ring_hierarchy_has_bad_part_at_level_1():
+    assert RING.LEVEL1 == ("no_error", "bad_part", "x", "y") and RING.PARENT["bad_part"] is None
+    v = Labels("bad_part").vector(RING)
+    assert v.sum() == 1 and v[RING.INDEX["bad_part"]] == 1
+    with pytest.raises(ValueError, match="peg-in-hole"):
+        Labels("bad_part").vector(PEG)
+
+
+def test_the_ring_data_set_cli_refuses_bad_input(tmp_path, capsys):
+    from server.cli import main
+
+    assert main(["dataset", "exceptions", "--task", "ring", "--object", "D", "--out", str(tmp_path)]) == 2
+    assert "--object is for the peg-in-hole task" in capsys.readouterr().err
+    assert main(["dataset", "exceptions", "--task", "ring", "--novel", "3", "--out", str(tmp_path)]) == 2
+    assert "no novel kinds" in capsys.readouterr().err
+    assert main(["dataset", "exceptions", "--task", "ring", "--limit", "0", "--out", str(tmp_path)]) == 2
+    assert "--limit must be ≥ 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["dataset", "exceptions", "--task", "bolt", "--out", str(tmp_path)])
+    assert "invalid choice: 'bolt'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_the_shipped_ring_model_loads_for_the_ring_and_is_refused_for_another_task():
+    m = PCTEnsemble.load(RING_MODEL, camera=CELL_D435I.name, task="ring")
+    assert m.meta["task"] == "ring" and m.h is RING and "bad_part" in m.meta["classes"]
+    assert m.fallback is not None and m.fallback.h is RING
+    assert m.meta["n_train"] >= 150 and m.meta["dataset_sha256"]
+    with pytest.raises(ModelFileError, match=r"context_ring\.joblib was trained for task 'ring', not "
+                                             r"'insertion_A'.*--object A"):
+        PCTEnsemble.load(RING_MODEL, task="insertion_A")
+    with pytest.raises(ModelFileError, match=r"context_A\.joblib was trained for task 'insertion_A', not "
+                                             r"'ring'.*--task ring"):
+        PCTEnsemble.load(DEFAULT_MODEL, task="ring")
