@@ -152,16 +152,19 @@ def ring_builder(bend: float = 0.0, bent_ears: tuple[int, ...] = (), dx: float =
     the lugs in ``bent_ears`` (0: the +x lug, 1: the −x one) bent outward by ``bend`` rad at their
     arm, and both wings bent up by half of it.
 
-    Deformable by joints, not flex (measured, scripts in the commit: MuJoCo 4.0.1, 1 ms, this
-    machine at load ≈ 2): each lug is a body on a hinge about its tangential axis at the arm, with
-    the copper strip's bending stiffness (``RING.ear_stiffness``), an armature that keeps the hinge's
-    natural frequency at ≈ 300 rad/s (the lug alone, ≈ 1.5 g, would ring at ≈ 4 kHz: unstable at
-    1 ms) and damping near critical. The ring base itself is rigid: its deformation does not decide
-    the fit (the base's seat has the same clearance either way) and its lugs' does. A MuJoCo flex
-    ring (``flexcomp`` of the same lugs as 2D shells with ≈ 60 vertices) costs an order of
-    magnitude more per step, and its contacts cannot take the TIGHT_FIT solref the pallet's
-    0.3 mm clearances need (a flex's elastic solver and its contact softness fight at 1 ms): see
-    models/CONTACT.md §10 for the numbers."""
+    Deformable by joints, not flex. Each lug is a body on a hinge about its tangential axis at the
+    arm, with the copper strip's bending stiffness (``RING.ear_stiffness`` = E I / L, a lumped
+    spring: a cantilever's tip is 3× stiffer for the same E I), an armature that keeps the hinge's
+    natural frequency at ≈ 300 rad/s (the lug alone, ≈ 1.5 g, would ring at ≈ 4 kHz) and damping
+    near critical; the ring base is rigid (its deformation does not decide the fit: the seat has
+    the same clearance either way; its lugs' does, and a bad part is a bent lug). Measured
+    (``python -m bench.ring_lugs``, MuJoCo 4.2.0, 1 ms, the cell's solver settings, TIGHT_FIT
+    contacts, a 12 g ring standing on its lugs under a 10 N push, 2 shared cores at load ≈ 1.9):
+    hinged lugs 25 µs a step (nv 3), flex shells of 2 × 4 vertices per lug 144 µs (nv 37), of 2 × 8
+    419 µs (nv 85); all three stable (no drift, no jitter under the push, 2–4 µm of contact give).
+    Flex is stable but 6–17× the cost, on top of the arm's ≈ 48 µs (the whole ``ring`` scene at rest,
+    hinged lugs), and it adds tens of DOFs the controller's tool model (core/robot_model.py: the
+    tool and its child bodies at rest) cannot take; hence the joints (models/CONTACT.md §11)."""
     r = RING
     off = np.array([dx, dy, 0.0])
     copper = (0.80, 0.45, 0.22, 1)

@@ -110,6 +110,17 @@ def run_ring(trials=None, workers: int = 2, out_dir: Path | None = None) -> dict
         acc = {**accuracy(preds, labs), **accuracy_all(preds, labs)}
         res["split_80_20"][fs] = {"accuracy": acc, "n_test": len(test)}
         md.append(_row(fs, acc))
+    res["feature_rank"] = _feature_rank(tr)
+    md += ["", "## Which features carry the error (Spearman's ρ against the signed target error)", "",
+           "Per axis over its 60 failed entries, the three features of each modality with the largest |ρ| "
+           "(all entries, no fitting). The ring's place in the image follows the target error monotonically (≈ 2 px "
+           "per mm against the fixed mold); every failed ring rests on its lug tips under a vertical push, so the F/T "
+           "modality sees the error only through the pose in the (wrong) task frame, which moves a little as a ring "
+           "settles off a hole's edge, and barely through the contact point r(α) of eq. 1–2.", "",
+           "| axis | vision (ρ) | F/T and pose (ρ) |", "|---|---|---|"]
+    for axis, v in res["feature_rank"].items():
+        md.append(f"| {axis} | " + ", ".join(f"`{n}` {r:+.2f}" for n, r in v["vision"]) + " | " +
+                  ", ".join(f"`{n}` {r:+.2f}" for n, r in v["ft"]) + " |")
     res["wall_time_s"] = time.perf_counter() - t0
     md += ["", "Level-1 confusion (10-fold, both; rows true, columns predicted): " +
            "; ".join(f"{t}: {row}" for t, row in res["confusion_level1"].items()) + ".", "",
@@ -127,6 +138,28 @@ def _row(fs: str, a: dict) -> str:
     return (f"| {fs} | {a['level1']:.3f} | {a['level2']:.3f} | {a['level3']:.3f} | {a['level3_x']:.3f} | "
             f"{a['level3_y']:.3f} | {a['level2_all']:.3f} / {a['level3_all']:.3f} | {a['level3_within_1mm']:.3f} | "
             f"{pap[0]:.2f} / {pap[1]:.2f} / {pap[2]:.2f} ({pap[3]:.2f}, {pap[4]:.2f}) |")
+
+
+def _feature_rank(tr) -> dict:
+    from scipy.stats import spearmanr
+
+    fs = RING_TASK.features
+    X = fs.matrix(tr.records, None)
+    out = {}
+    for k, axis in enumerate(("x", "y")):
+        rows = np.array([lab.l1 == axis and o == "failed" for lab, o in zip(tr.labels, tr.outcome)])
+        off = tr.offsets_m[rows, k]
+        ranks = {"vision": [], "ft": []}
+        for j, n in enumerate(fs.names):
+            v = X[rows, j]
+            ok = np.isfinite(v)
+            if ok.sum() < 20 or np.ptp(v[ok]) == 0:
+                continue
+            rho = float(spearmanr(off[ok], v[ok]).statistic)
+            if np.isfinite(rho):
+                ranks["ft" if n in fs.ft_names else "vision"].append((n, rho))
+        out[axis] = {m: sorted(r, key=lambda t: -abs(t[1]))[:3] for m, r in ranks.items()}
+    return out
 
 
 def _confusion1(preds, labels) -> dict[str, dict[str, int]]:
