@@ -12,7 +12,7 @@ from core.cell.sim import SimOptions, Simulator
 from core.exceptions.cli import DEFAULT_MODEL, RING_MODEL
 from core.exceptions.context import ModelFileError, PCTEnsemble
 from core.exceptions.frame import CELL_D435I
-from core.exceptions.labels import PEG, RING, Labels
+from core.exceptions.labels import PEG, RING, Labels, signed_mm
 from core.exceptions.record import make_record
 from core.skills.registry import get_skill, parse_params
 from core.skills.ring_insertion import seated_truth
@@ -127,3 +127,37 @@ def test_the_shipped_ring_model_loads_for_the_ring_and_is_refused_for_another_ta
     with pytest.raises(ModelFileError, match=r"context_A\.joblib was trained for task 'insertion_A', not "
                                              r"'ring'.*--task ring"):
         PCTEnsemble.load(DEFAULT_MODEL, task="ring")
+
+
+def test_the_shipped_ring_model_names_fresh_ring_exceptions():
+    """Fresh failures made as the data set makes them (start and grasp jitter, the sensor model)
+    from seeds none of its entries used: a bad part is a bad part, a −4 mm y error is y / y− /
+    within ±1 mm of 4."""
+    from core.exceptions.dataset import Case, plan_ring, simulate_case
+
+    used = {c.seed for c in plan_ring(0)}
+    m = PCTEnsemble.load(RING_MODEL, camera=CELL_D435I.name, task="ring")
+    for case, want in ((Case(0, "ring", "bad_part", 0.0, 0.0, 0, 9_100_001, bend=-0.2), ("bad_part", "", None)),
+                       (Case(0, "ring", "offset", 0.0, -0.004, 0, 9_100_002), ("y", "y-", -4))):
+        assert case.seed not in used
+        rec, lab, outcome, _ = simulate_case(case, case.seed)
+        assert outcome == "failed" and lab.l1 == want[0]
+        c = m.classify(rec)
+        assert c.levels[0] == want[0] and c.levels[1] == want[1], c.path
+        if want[2] is not None:
+            assert abs(signed_mm(c.levels[2])[1] - want[2]) <= 1, c.path
+
+
+def test_the_ring_experiments_split_and_all_entries_accuracy():
+    from core.exceptions.context import Context
+    from core.experiments.exception_context_ring import accuracy_all, split_80_20
+
+    labels = [Labels("no_error")] * 10 + [Labels("bad_part")] * 10 + [Labels("x", "x+", "x+3")] * 5
+    train, test = split_80_20(labels)
+    assert len(test) == 2 + 2 + 1 and not set(train) & set(test) and len(train) + len(test) == len(labels)
+
+    def ctx(l1, l2="", l3=""):
+        return Context(" / ".join(v for v in (l1, l2, l3) if v), (l1, l2, l3), (1.0, 1.0, 1.0), None, False)
+    preds = [ctx("no_error")] * 10 + [ctx("x", "x+", "x+3")] * 10 + [ctx("x", "x+", "x+4")] * 5
+    a = accuracy_all(preds, labels)
+    assert a["level2_all"] == 15 / 25 and a["level3_all"] == 10 / 25  # bad parts wrong at level 1 stay wrong

@@ -6,7 +6,8 @@ target errors −10…10 mm in x or y, bad parts, successes), the PCT ensemble's
 0.88 / 0.81, vision 0.85 / 0.85 / 0.62, F/T 0.81 / 0.77 / 0.77). Two protocols: 10-fold
 cross-validation (every entry predicted once, out of fold; the repository's protocol for the
 peg) and the paper's single 80 % / 20 % split (seed 0, stratified by level-3 class where it can
-be). Accuracy as core/exceptions/evaluate.py: plain, top-down, levels 2 and 3 over the entries
+be); and 10-fold on the paper's range alone (errors of 1–3 mm, the successes and bad parts:
+level 3 then has 3 magnitudes per sign, not 10). Accuracy as core/exceptions/evaluate.py: plain, top-down, levels 2 and 3 over the entries
 with an x or y error; also "over all entries" (a leaf class — no error, bad part — counts as
 right at levels 2 and 3 when level 1 is), which is one reading of the paper's equal level-1 and
 level-2 figures. Confusion matrices of "both" as a figure.
@@ -99,6 +100,18 @@ def run_ring(trials=None, workers: int = 2, out_dir: Path | None = None) -> dict
                            level1=list(L.RING.LEVEL1))
             res["figure"] = fig.name
             res["confusion_level1"] = _confusion1(preds, tr.labels)
+    # the paper's range: its failures were 1–3 mm (A.4 §3.3), so level 3 had 3 magnitudes per sign, not 10
+    near = tr.select([k != "offset" or max(abs(dx), abs(dy)) <= 3.5e-3 for k, (dx, dy) in zip(tr.kind, tr.offsets_m)])
+    md += ["", f"## 10-fold cross-validation on the paper's range: errors of 1–3 mm only ({len(near)} entries: "
+           f"{sum(k == 'offset' for k in near.kind)} target errors, the same successes and bad parts)", "",
+           "| features | level 1 | level 2 | level 3 | level 3 x | level 3 y | level 2 / 3 over all entries | "
+           "level 3 within ±1 mm | paper level 1 / 2 / 3 (3 x, 3 y) |", "|---|---|---|---|---|---|---|---|---|"]
+    res["cv10_1_to_3mm"] = {"n": len(near)}
+    for fs in SETS:
+        preds, wall = cross_validate(near.records, near.labels, fs, folds=10, seed=SEED, task=RING_TASK)
+        acc = {**accuracy(preds, near.labels), **accuracy_all(preds, near.labels)}
+        res["cv10_1_to_3mm"][fs] = {"accuracy": acc, "cv_wall_s": wall}
+        md.append(_row(fs, acc))
     train, test = split_80_20(tr.labels)
     md += ["", f"## The paper's protocol: one 80 % / 20 % split ({len(train)} / {len(test)} entries, seed {SEED})", "",
            "| features | level 1 | level 2 | level 3 | level 3 x | level 3 y | level 2 / 3 over all entries | "
