@@ -156,9 +156,10 @@ class ExceptionService:
         except Exception as e:
             return None, None, f"unreadable record ({type(e).__name__}: {e})", 0.0
         m = self.model()
-        if m is not None and rec.skill.startswith("ring") != (m.task.name == "ring"):
+        task = getattr(getattr(m, "task", None), "name", "peg")  # core/exceptions/tasks.py
+        if m is not None and rec.skill.startswith("ring") != (task == "ring"):
             # the peg board's model on a ring's exception (or the reverse): another hierarchy and features
-            return None, None, (f"the exception-context model {self.model_path} is for the {m.task.name} task, "
+            return None, None, (f"the exception-context model {self.model_path} is for the {task} task, "
                                 f"not skill {rec.skill!r}"), 0.0
         try:
             x = features(rec, m.means if m is not None else None)
