@@ -161,3 +161,29 @@ def test_the_ring_experiments_split_and_all_entries_accuracy():
     preds = [ctx("no_error")] * 10 + [ctx("x", "x+", "x+3")] * 10 + [ctx("x", "x+", "x+4")] * 5
     a = accuracy_all(preds, labels)
     assert a["level2_all"] == 15 / 25 and a["level3_all"] == 10 / 25  # bad parts wrong at level 1 stay wrong
+
+
+def test_the_ring_data_set_goes_through_the_record_pipeline_and_the_cli(tmp_path, capsys):
+    """Two entries of ``reconcell dataset exceptions --task ring`` (the plan's first: x −10 mm)
+    round-trip through Parquet with the ring's task, camera and part masks; ``exceptions classify``
+    names them with the ring model and refuses the peg's default model for them."""
+    import json
+
+    from core.exceptions.dataset import load_dataset
+    from server.cli import main
+
+    assert main(["dataset", "exceptions", "--task", "ring", "--limit", "2", "--workers", "1",
+                 "--out", str(tmp_path)]) == 0
+    ds = load_dataset(tmp_path / "exceptions_ring.parquet")
+    assert len(ds) == 2 and ds.task == "ring" and ds.kind == ["offset", "offset"]
+    assert [lab.path() for lab in ds.labels] == ["x / x- / x-10"] * 2 and ds.outcome == ["failed"] * 2
+    assert np.allclose(ds.offsets_m, [[-0.01, 0.0]] * 2)
+    fr = ds.records[0].frame
+    assert fr.camera == CELL_D435I.name and fr.mask("ears").any() and fr.mask("ring_base").any()
+    assert ds.records[0].skill == "ring_insertion" and ds.records[0].faults["target_error"] == [-0.01, 0.0]
+    capsys.readouterr()
+    assert main(["exceptions", "classify", "--data", str(tmp_path), "--model", str(RING_MODEL)]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["levels"][0] for r in rows] == ["x", "x"] and [r["truth"] for r in rows] == ["x / x- / x-10"] * 2
+    assert main(["exceptions", "classify", "--data", str(tmp_path)]) == 2  # the default: the peg board's model
+    assert "trained for task 'insertion_A', not 'ring'" in capsys.readouterr().err
