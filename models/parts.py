@@ -50,7 +50,9 @@ class RingPart:
     """Dimensions, m. Part frame = tool frame: z down into the work, origin at the flange. The
     ring base is a cylinder (its bore is hidden under the gripper and plays no part in the fit);
     the wings are flat tabs at the base's top along ±y; each ear is a radial arm at the base's
-    top along ±x ending in a lug that hangs ``ear_below`` below the base's bottom."""
+    top along ±x ending in a lug that hangs down beside the base, its tip ``−ear_below`` above the
+    base's bottom: the "upper part lugs" of A.4 §3.3 — the base enters its seat first, the lugs
+    their holes 2 mm later."""
 
     base_radius: float = 0.014
     base_height: float = 0.008
@@ -60,7 +62,7 @@ class RingPart:
     ear_radius: float = 0.022  # lug's inner face from the axis
     ear_thickness: float = 0.0025  # lug, radial
     ear_width: float = 0.005  # lug, tangential
-    ear_below: float = 0.006  # lug tip below the base's bottom
+    ear_below: float = -0.002  # lug tip below the base's bottom (< 0: above it: "upper part lugs", A.4 §3.3)
     arm_thickness: float = 0.0015  # the arm from the base to the lug, at the base's top
     #: clearance per side of the base in its seat and of a lug in its hole
     clearance: float = 3.0e-4

@@ -74,7 +74,7 @@ def test_nominal_ring_insertion_seats_the_base_and_both_lugs():
 def test_a_target_error_fails_with_a_recorded_exception():
     sim, prog = _run({"target_dx": 0.003})
     assert prog.status() == "failed" and prog.failure_reason == "search_force_limit"
-    assert seated_truth(sim)["base_bottom_z"] > PALLET_TOP  # the lugs rest on the pallet top
+    assert seated_truth(sim)["base_bottom_z"] > PALLET_TOP - 2e-4  # the base rests on the seat's rim
     rec = make_record(sim, prog)
     assert rec.reason == "search_force_limit" and rec.skill == "ring_insertion"
     p_seat, _ = ring_seat_pose()
@@ -88,7 +88,8 @@ def test_a_bad_part_fails_with_a_recorded_exception():
     sim, prog = _run(fault=ToolFault(part="deformed", bend=0.2))
     assert prog.status() == "failed" and prog.failure_reason == "search_force_limit"
     truth = seated_truth(sim)
-    assert truth["lug0_tip_z"] > PALLET_TOP - 5e-4  # the bent lug stands on the pallet, outside its hole
+    assert truth["lug0_tip_z"] > PALLET_TOP - 1e-3  # the bent lug stands on the pallet, outside its hole
+    assert truth["base_bottom_z"] > PALLET_BASE + PALLET_LUG + 0.003  # the base ≥ 3 mm short of its floor
     rec = make_record(sim, prog)
     assert rec.faults["tool_fault"]["part"] == "deformed" and rec.frame.mask_true("ears").any()
 

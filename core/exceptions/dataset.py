@@ -28,7 +28,7 @@ The copper ring (A.4 §3.3; ``--task ring``, object name ``ring``): the ``ring_i
 (core/skills/ring_insertion.py) aims at the pallet's seat plus a target error of −10…10 mm in x
 *or* y (base axes, 1 mm steps; the paper's 1–3 mm widened to the peg-in-hole's range), each tried
 :data:`RING_REPEATS` times, plus :data:`RING_SUCCESSES` runs without error and
-:data:`RING_BAD_PARTS` with a bad (deformed) ring — one lug bent outward by 0.08–0.3 rad
+:data:`RING_BAD_PARTS` with a bad (deformed) ring — one lug bent outward by 0.12–0.3 rad
 (models/tools.py ``ring_builder``), the level-1 class ``bad_part``. Repeats differ by the same
 start-pose jitter, the ring's grasp jitter in the gripper (``GRASP_JITTER_*``) and the sensor
 model, as above. The record's task frame is the skill's (wrong) target: the robot does not know
@@ -77,7 +77,7 @@ TRAIN_KINDS = ("offset", "success", "bad_part")
 RING_REPEATS = 3
 RING_SUCCESSES = 30
 RING_BAD_PARTS = 30
-RING_BEND_RAD = (0.08, 0.3)
+RING_BEND_RAD = (0.12, 0.3)  # 0.08 rad still goes in (measured): not a bad part for the skill
 RING_SKILL_PARAMS = {"f_search_stop": 10.0}
 
 

@@ -127,9 +127,9 @@ def run_ring(trials=None, workers: int = 2, out_dir: Path | None = None) -> dict
     md += ["", "## Which features carry the error (Spearman's ρ against the signed target error)", "",
            "Per axis over its 60 failed entries, the three features of each modality with the largest |ρ| "
            "(all entries, no fitting). The ring's place in the image follows the target error monotonically (≈ 2 px "
-           "per mm against the fixed mold); every failed ring rests on its lug tips under a vertical push, so the F/T "
-           "modality sees the error only through the pose in the (wrong) task frame, which moves a little as a ring "
-           "settles off a hole's edge, and barely through the contact point r(α) of eq. 1–2.", "",
+           "per mm against the fixed mold); a ring with a target error rests on the seat's rim under a vertical push, "
+           "and the F/T modality sees how far through the contact point r(α) of eq. 1–2 and the pose in the (wrong) "
+           "task frame, the values below.", "",
            "| axis | vision (ρ) | F/T and pose (ρ) |", "|---|---|---|"]
     for axis, v in res["feature_rank"].items():
         md.append(f"| {axis} | " + ", ".join(f"`{n}` {r:+.2f}" for n, r in v["vision"]) + " | " +
@@ -193,7 +193,7 @@ NOTES = """## How to read this
   and ≥ 5 N axial contact force for 50 ms; failure = the A.4 10 N stop while not seated.
 - Faults: the robot's target displaced by −10…10 mm in x or y (1 mm steps, 3 repeats each; the
   paper's 1–3 mm, 4+ repeats, widened to the peg-in-hole's range) and a bad part (one lug bent
-  outward by 0.08–0.3 rad). The record's task frame is the skill's (wrong) target. Paper: twelve
+  outward by 0.12–0.3 rad). The record's task frame is the skill's (wrong) target. Paper: twelve
   insertion cases, four slots, at least four attempts each; here one slot.
 - The frame: the fixed cell camera (models/cell_camera.py, the peg board's D435i pose; the pallet
   lies in its view), a 320 × 240 region of interest around the target, not the paper's 221 × 381 crop.

@@ -12,10 +12,11 @@ into the hole at small offsets, which the real task's rigid fixture would not al
 Success is sensed by depth **and** F/T together: the TCP (the ring base's bottom centre) within
 ``seat_tol`` of the seat's depth **and** the axial contact force (the wrist F/T along the
 insertion axis) above ``f_seat`` N, both for ``t_seat`` s: the base sits on the seat's floor.
-Both lugs are then in their holes: a lug that misses its hole rests on the pallet top 6 mm below
-the base's bottom (models/parts.py ``RING.ear_below``) and holds the base ≥ 6 mm short of the
-seat, and a lug bent outward by up to its hinge range lifts its tip by < 1 mm, so depth alone
-would already say it; the force says the depth is not a transient of the push. Failure: the A.4
+Both lugs are then in their holes: a lug that misses its hole lands on the pallet top when the
+base is 2 mm into its seat (models/parts.py ``RING.ear_below``: the lug tips are 2 mm above the
+base's bottom) and holds the base ≥ 3 mm short of the seat's floor (measured 2.4–2.7 mm deep with
+one lug bent outward by 0.12–0.3 rad), so depth alone would already say it; the force says the
+depth is not a transient of the push. A lug bent by 0.08 rad still goes in (its hinge gives). Failure: the A.4
 §3.2 stop — the filtered axial push above ``f_search_stop`` (10 N) while not seated
 (``search_force_limit``), the contact force limit, or the timeout.
 
@@ -73,7 +74,7 @@ class RingInsertionSkill(SkillProgram):
         self.K_insert = np.array([p.K_xyz] * 3 + [p.K_r] * 3)
         self.v_approach, self.v_contact, self.f_contact = p.v_approach, p.v_contact, p.f_contact
         self.eps_in = 1e-3
-        # the lugs touch first, 6 mm below the base: Contact fails only well past the seat's floor
+        # Contact fails only when the target passes well below the seat's floor without a touch
         self.contact_max_depth = RING.seat_depth + 0.004
         self.impedance = skill_impedance(self.K_approach)
         self.p_d, self.R_d, self.twist_d = self.approach_pose[0].copy(), R.copy(), None

@@ -22,7 +22,7 @@ class RingInsertionParams(BaseModel):
     K_approach: float = Field(1500.0, ge=100.0, le=5000.0, description="translational stiffness of Approach/Contact, N/m")
     K_r_approach: float = Field(100.0, ge=5.0, le=300.0, description="rotational stiffness of Approach/Contact, Nm/rad")
     v_approach: float = Field(0.15, ge=0.01, le=0.5, description="mean TCP speed of Approach, m/s")
-    h_above: float = Field(0.015, ge=0.008, le=0.1, description="Approach ends this far above the seat entry, m (the lugs hang 6 mm below the ring base)")
+    h_above: float = Field(0.015, ge=0.008, le=0.1, description="Approach ends this far above the seat entry, m")
     i_rate_approach: float = Field(10.0, ge=0.0, le=100.0, description="integral action on the lateral and rotational pose error after the Approach path and during Contact, 1/s (as insertion's); 0: off")
     v_contact: float = Field(0.01, ge=0.001, le=0.05, description="descent speed of Contact, m/s")
     f_contact: float = Field(2.0, ge=0.2, le=10.0, description="axial force that ends Contact, N")
