@@ -188,3 +188,24 @@ def test_the_ring_data_set_goes_through_the_record_pipeline_and_the_cli(tmp_path
     assert [r["levels"][0] for r in rows] == ["x", "x"] and [r["truth"] for r in rows] == ["x / x- / x-10"] * 2
     assert main(["exceptions", "classify", "--data", str(tmp_path)]) == 2  # the default: the peg board's model
     assert "trained for task 'insertion_A', not 'ring'" in capsys.readouterr().err
+
+
+def test_the_servers_peg_model_does_not_name_a_ring_exception():
+    """The server's exception service loads the peg board's model; a ring's exception keeps its
+    record and gets no peg-in-hole context, with the reason in words (another hierarchy and
+    features), while a peg record is still classified."""
+    from server.services import exceptions as X
+
+    sim, prog = _run({"target_dy": 0.002})
+    ring_rec = make_record(sim, prog).to_dict()
+    svc = X.ExceptionService(door=None, db=None, model_path=DEFAULT_MODEL)
+    svc.start()
+    try:
+        assert svc.model_ready.wait(120)
+        ctx, feats, err, _ = svc.classify(ring_rec)
+        assert ctx is None and feats is None and "peg task, not skill 'ring_insertion'" in err
+        peg = dict(ring_rec, skill="insertion")  # the same record filed as a peg's: classified
+        ctx, feats, err, _ = svc.classify(peg)
+        assert err is None and ctx is not None and feats
+    finally:
+        svc.stop()
