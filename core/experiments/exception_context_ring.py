@@ -28,7 +28,7 @@ from core.exceptions import labels as L
 from core.exceptions.dataset import RING, generate, load_dataset
 from core.exceptions.evaluate import accuracy, cross_validate, fit, predict
 from core.exceptions.tasks import RING as RING_TASK
-from core.experiments.exception_context import DATA_DIR, SEED, _fig_confusion, _provenance, _rel
+from core.experiments.exception_context import DATA_DIR, SEED, _fig_confusion, _provenance
 from core.experiments.report import write
 
 #: A.4 §4.2, Fig. 14, levels 1/2/3 (and level 3 per axis x, y)

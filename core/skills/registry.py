@@ -15,9 +15,9 @@ from pydantic import BaseModel, ValidationError
 from core.skills.insertion import InsertionSkill
 from core.skills.insertion_params import RESUME_PROBES, RESUME_SEARCH_RADIUS, InsertionParams
 from core.skills.levering import LeveringSkill
+from core.skills.levering_params import LeveringParams
 from core.skills.ring_insertion import RingInsertionSkill
 from core.skills.ring_insertion_params import RingInsertionParams
-from core.skills.levering_params import LeveringParams
 from core.skills.unscrewing import UnscrewingSkill
 from core.skills.unscrewing_params import UnscrewingParams
 from core.skills.wiping import WipingSkill
