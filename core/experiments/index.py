@@ -119,17 +119,24 @@ def _context(d: dict) -> tuple[str, str]:
             "both 0.98 / 1.0 / 0.68; F/T only 0.92 / 0.95 / 0.61")
 
 
+def _ring_acc(d: dict, k: str, cv: str = "cv10") -> str:
+    a = d[cv][k]["accuracy"]
+    return " / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3))
+
+
 def _ring(d: dict) -> tuple[str, str]:
-    def acc(k):
-        a = d["cv10"][k]["accuracy"]
-        return " / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3))
-    return (f"{d['n']} entries, 10-fold: both {acc('both')}; vision only {acc('vision')}; F/T only {acc('ft')}",
+    near = d.get("cv10_1_to_3mm")
+    return (f"{d['n']} entries (±1–10 mm), 10-fold: both {_ring_acc(d, 'both')}; vision only "
+            f"{_ring_acc(d, 'vision')}; F/T only {_ring_acc(d, 'ft')}"
+            + (f"; the paper's 1–3 mm ({near['n']} entries): both {_ring_acc(d, 'both', 'cv10_1_to_3mm')}; vision only "
+               f"{_ring_acc(d, 'vision', 'cv10_1_to_3mm')}; F/T only {_ring_acc(d, 'ft', 'cv10_1_to_3mm')}" if near else ""),
             "both 0.88 / 0.88 / 0.81; vision only 0.85 / 0.85 / 0.62; F/T only 0.81 / 0.77 / 0.77")
 
 
 def _ring_short(d: dict) -> tuple[str, str]:
-    a = d["cv10"]["both"]["accuracy"]
-    return (" / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3)), "0.88 / 0.88 / 0.81")
+    near = d.get("cv10_1_to_3mm")
+    return (f"both {_ring_acc(d, 'both')} (±1–10 mm)" + (f", {_ring_acc(d, 'both', 'cv10_1_to_3mm')} (the paper's "
+                                                          f"1–3 mm)" if near else ""), "0.88 / 0.88 / 0.81")
 
 
 def _generalisation(d: dict) -> tuple[str, str]:
