@@ -9,7 +9,14 @@ import { reasonWords } from "./words.js";
 export const PART_TINT = [
   ["none", [0, 0, 0]], ["table", [0.55, 0.55, 0.55]], ["fixture", [0.2, 0.45, 0.9]],
   ["hole", [0.95, 0.6, 0.1]], ["peg", [0.15, 0.8, 0.3]], ["tool", [0.8, 0.2, 0.7]],
+  ["gripper", [0.8, 0.2, 0.7]], ["mold", [0.2, 0.45, 0.9]], ["screws", [0.1, 0.1, 0.5]],
+  ["ring base", [0.95, 0.55, 0.2]], ["wings", [0.95, 0.85, 0.2]], ["ears", [0.15, 0.8, 0.3]],
 ];
+/** The parts each task's frames label (core.exceptions.frame): the legend names only those. */
+const TASK_PARTS = {
+  peg: ["table", "fixture", "hole", "peg", "tool"],
+  ring: ["table", "gripper", "mold", "screws", "ring base", "wings", "ears"],
+};
 const LEVEL_NAMES = ["axis", "direction", "magnitude"];
 
 function el(tag, props = {}, ...kids) {
@@ -45,8 +52,9 @@ function frameBox(exc) {
   if (!exc.has_frame) return el("p", { className: "hint", textContent: "no camera frame was captured at the stop" });
   const img = el("img", { className: "exc-frame", alt: `camera frame of exception ${exc.id}`,
     src: `/api/exceptions/${exc.id}/frame.png` });
+  const shown = TASK_PARTS[String(exc.skill || "").startsWith("ring") ? "ring" : "peg"];
   const legend = el("ul", { className: "exc-legend" },
-    ...PART_TINT.slice(1).map(([name, c]) => {
+    ...PART_TINT.filter(([name]) => shown.includes(name)).map(([name, c]) => {
       const sw = el("span", { className: "swatch" });
       sw.style.background = rgb(c);
       return el("li", {}, sw, name);
