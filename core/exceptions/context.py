@@ -56,7 +56,7 @@ import numpy as np
 from sklearn.tree import DecisionTreeRegressor
 
 from core.exceptions import labels as L
-from core.exceptions.features import FEATURE_VERSION
+from core.exceptions.features import FEATURE_VERSION, IMAGE_PARTS, missing_parts
 from core.exceptions.tasks import CONTEXT_TASKS, PEG, ContextTask, context_task
 
 MODEL_VERSION = 2  # 2: level 3 by MagnitudeRegression
@@ -477,7 +477,6 @@ def observation_notes(record, camera: str | None = None, expected: set[str] | No
     if camera is not None and fr.camera != camera:
         return [f"the frame is from camera {fr.camera!r}, the model's is {camera!r}: image features not used, "
                 f"classified on force/torque and pose only"]
-    from core.exceptions.features import IMAGE_PARTS, missing_parts
     gone = [p for p in missing_parts(record, parts or IMAGE_PARTS) if expected is None or p in expected]
     if not gone:
         return []
