@@ -15,11 +15,25 @@ from core.exceptions.frame import CELL_D435I
 from core.exceptions.labels import PEG, RING, Labels, signed_mm
 from core.exceptions.record import make_record
 from core.skills.registry import get_skill, parse_params
-from core.skills.ring_insertion import seated_truth
 from models.fixtures import PALLET_BASE, PALLET_LUG, PALLET_TOP, ring_seat_pose
 from models.parts import RING as RING_PART
 from models.tools import ToolFault
 from models.workcell import SceneConfig, build_workcell
+
+
+def seated_truth(sim) -> dict[str, float]:
+    """Ground truth of a run's end, to judge it (the skill reads none, tests/test_skills_constrained.py): the ring base's bottom and each lug's tip
+    height above the table, m, from the simulator's geoms."""
+    m, d = sim.model, sim.data
+    out = {}
+    g = m.geom("ring_base").id
+    out["base_bottom_z"] = float(d.geom_xpos[g][2] - m.geom_size[g][1])
+    for k in (0, 1):
+        g = m.geom(f"ring_ear_lug{k}").id
+        R = d.geom_xmat[g].reshape(3, 3)
+        out[f"lug{k}_tip_z"] = float(d.geom_xpos[g][2] - abs(R[2, 2]) * m.geom_size[g][2]
+                                     - abs(R[2, 0]) * m.geom_size[g][0])
+    return out
 
 
 def _run(params=None, fault=None):

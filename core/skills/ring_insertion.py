@@ -170,18 +170,3 @@ class RingInsertionSkill(SkillProgram):
                  target_dx=self.params.target_dx, target_dy=self.params.target_dy)
         return r
 
-
-def seated_truth(sim) -> dict[str, float]:
-    """Ground truth of a run's end (tests, data sets): the ring base's bottom and each lug's tip
-    height above the table, m, from the simulator's geoms."""
-    m, d = sim.model, sim.data
-    out = {}
-    g = m.geom("ring_base").id
-    out["base_bottom_z"] = float(d.geom_xpos[g][2] - m.geom_size[g][1])
-    for k in (0, 1):
-        g = m.geom(f"ring_ear_lug{k}").id
-        R = d.geom_xmat[g].reshape(3, 3)
-        out[f"lug{k}_tip_z"] = float(d.geom_xpos[g][2] - abs(R[2, 2]) * m.geom_size[g][2]
-                                     - abs(R[2, 0]) * m.geom_size[g][0])
-    return out
-
