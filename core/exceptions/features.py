@@ -275,16 +275,24 @@ def missing_parts(rec: ExceptionRecord, parts: tuple[str, ...] = IMAGE_PARTS) ->
     return [p for p in parts if not fr.mask(p).any()]
 
 
+def _per_part(fr, parts: tuple[str, ...], means: dict[str, np.ndarray] | None) -> list[np.ndarray]:
+    """eq. 3–10 for each of ``parts`` in frame ``fr`` (the difference to the mean error-free mask
+    where ``means`` has one of this frame's resolution; another resolution: those features are
+    missing, the rest stay)."""
+    out = []
+    for p in parts:
+        mm = None if means is None else means.get(p)
+        if mm is not None and mm.shape != fr.parts.shape:
+            mm = None
+        out.append(part_features(fr.mask(p), mm, fr.roi_x0, fr.roi_y0))
+    return out
+
+
 def image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | None) -> np.ndarray:
     fr = rec.frame
     if fr is None:
         return np.full(len(IMAGE_NAMES), math.nan)
-    out = []
-    for p in IMAGE_PARTS:
-        mm = None if means is None else means.get(p)
-        if mm is not None and mm.shape != fr.parts.shape:
-            mm = None  # another resolution: the difference features are missing, the rest stay
-        out.append(part_features(fr.mask(p), mm, fr.roi_x0, fr.roi_y0))
+    out = _per_part(fr, IMAGE_PARTS, means)
     peg, hole, fix = out[:3]
     rel = np.array([hole[0] - peg[0], hole[1] - peg[1], fix[0] - peg[0], fix[1] - peg[1]])  # NaN if either is missing
     edges = [edge_features(fr.mask(p), fr.roi_x0, fr.roi_y0) for p in EDGE_PARTS]
@@ -345,12 +353,7 @@ def ring_image_features(rec: ExceptionRecord, means: dict[str, np.ndarray] | Non
     fr = rec.frame
     if fr is None:
         return np.full(len(RING_IMAGE_NAMES), math.nan)
-    out = []
-    for p in RING_IMAGE_PARTS:
-        mm = None if means is None else means.get(p)
-        if mm is not None and mm.shape != fr.parts.shape:
-            mm = None
-        out.append(part_features(fr.mask(p), mm, fr.roi_x0, fr.roi_y0))
+    out = _per_part(fr, RING_IMAGE_PARTS, means)
     mold = out[RING_IMAGE_PARTS.index("mold")]
     rel = np.concatenate([out[RING_IMAGE_PARTS.index(p)][:2] - mold[:2] for p in RING_REL_PARTS])
     edges = [edge_features(fr.mask(p), fr.roi_x0, fr.roi_y0) for p in RING_EDGE_PARTS]
