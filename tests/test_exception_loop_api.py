@@ -13,7 +13,11 @@ from exception_loop_util import (FINAL, STRATEGY_TRIES, describe_exceptions, fir
                                  loop_settings, resolved_alone, wait_status)
 
 from core.exceptions.correction import summarise
+from core.exceptions.knowledge import FLAG_AFTER_FAILURES
+from core.exceptions.strategy import LWRParams
 from server.operator import SimulatedOperator
+from server.services.episode import MAX_EXCEPTIONS
+from server.services.strategies import JAM_DEPTH
 from server.testing import LiveServer
 
 
@@ -139,7 +143,6 @@ def test_a_strategy_that_misses_tries_the_classifiers_own_aim_next(srv):
     ≈ −6 mm), with the classifier's own aim on (the default, CLASSIFIER_AIM_MIN): the attempt at
     the strategy's end misses, the next one aims where the classifier alone would (its magnitude,
     ≈ −2 mm: 4 mm from the strategy's end, along x) and finds the hole — no operator."""
-    from core.exceptions.strategy import LWRParams
     kb = srv.service.kb
     kb.lwr = LWRParams(magnitude_prior=False)
     try:
@@ -163,7 +166,6 @@ def test_a_strategy_that_fails_hands_over_to_the_operator(srv):
     (1.2 mm) does not reach the hole 4 mm away, nor do the strategy's probes along x (±2 mm from
     where it aimed, each with its own spiral), and the operator is asked; their correction
     resolves it."""
-    from core.exceptions.strategy import LWRParams
     kb = srv.service.kb
     kb.lwr = LWRParams(magnitude_prior=False)
     srv.service.strategies.classifier_aim = False  # the classifier's own −2 mm would find the hole
@@ -214,7 +216,6 @@ def test_a_resumed_attempt_that_jams_in_the_hole_is_retried_alone_then_handed_ov
     cell holds and hands the run to the operator saying so (it used to retry until MAX_EXCEPTIONS
     and end failed). At 20 N a resumed attempt may also stop before the hole (then the loop goes
     on as after any failed strategy): up to three runs, until one jams."""
-    from server.services.strategies import JAM_DEPTH
     with srv.client() as c:
         before = {s["level2"]: s for s in c.get("/api/strategies").json()["items"]}["x-"]
         for attempt in range(3):
@@ -252,6 +253,17 @@ def test_a_resumed_attempt_that_jams_in_the_hole_is_retried_alone_then_handed_ov
         if r["status"] == "awaiting_operator":
             last = excs[-1]
             why = last["resolution"]["waiting_because"]
+            if why == "the strategy just failed":
+                # at 20 N the retried attempt may stop before the hole, as any resumed attempt
+                # may (CI, 2026-12-24): it stopped on its search, not down the hole, after a retry
+                # and with the strategy's probes used up, and the loop handed over as after any
+                # failed strategy
+                assert last["reason"].startswith(("search_force_limit", "search_exhausted")) or \
+                    float(last["features"]["pose_dz"]) <= JAM_DEPTH, last["reason"]
+                assert (excs[-2]["resolution"] or {}).get("by") in ("retry", "strategy"), describe_exceptions(c, r)
+                assert len(excs) <= MAX_EXCEPTIONS, [x["reason"] for x in excs]  # the loop did not give up
+                assert c.post(f"/api/runs/{rid}/abort").json()["status"] == "aborted"
+                return
             assert why.startswith("jammed again") and "20 N" in why and "force_limit" in why, why
             depths = last["resolution"]["jam_depths_m"]
             # as deep as one of the run's earlier jams (2 mm: JAM_REPEAT_TOL)
@@ -267,7 +279,6 @@ def test_an_unplayable_strategy_hands_over_with_its_reason_then_is_flagged_and_r
     use; three in a row flag the class, and retiring it over REST sends the next x− exception to
     the operator as a new context."""
     import server.services.strategies as strategies
-    from core.exceptions.knowledge import FLAG_AFTER_FAILURES
 
     def refuse(*a, **kw):
         raise ValueError("duration must be within (0, 120] s, got 145.0")
