@@ -32,6 +32,8 @@ class JobCreate(BaseModel):
                                                  "ray://HOST:PORT (Ray Client) or auto; none: a local Ray")
     sd0_frac: float = Field(0.1, description="initial exploration σ as a fraction of each box width, (0, 1]")
     offset_half_range: float = Field(0.0, description="random fixture offset per roll-out, ±this, m, [0, 0.005]")
+    failure_distance: str = Field("mean", description="eq. 11's d for a failed roll-out: mean (the run's mean distance "
+                                                      "to the goal, A.1) or final (where it ended)")
 
 
 class PresetCreate(BaseModel):

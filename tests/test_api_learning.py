@@ -80,6 +80,7 @@ def test_bad_input_is_422_before_any_rollout(c):
         ({**TINY, "params": []}, "params: give at least one parameter"),
         ({**TINY, "algorithm": "sgd"}, "algorithm: 'sgd' is not one of pibb, cmaes"),
         ({**TINY, "executor": "slurm"}, "executor: 'slurm' is not one of pool, ray"),
+        ({**TINY, "failure_distance": "last"}, "failure_distance: 'last' is not one of mean, final"),
         ({**TINY, "skill": "juggling"}, "skill: "),
         ({**TINY, "workers": 999}, "workers: must be an integer in [1, "),
         ({**TINY, "fixed": {"a_rz": 99}}, "fixed: "),

@@ -18,6 +18,18 @@ def test_eq11_cost():
     assert eq11_cost({"outcome": "succeeded", "t_exe": 99.0}, 15.0) == pytest.approx(1.0)  # capped at t_max
 
 
+def test_eq11_cost_from_where_a_failed_run_ended():
+    """distance="final": a peg jammed 22 mm down (18 mm left) costs less than one that never
+    entered (40 mm left), whatever their means over the approach say; a success is unchanged."""
+    rim = {"outcome": "failed", "t_exe": 15.0, "d_mean": 0.076, "d_final": 0.040}
+    jammed = {"outcome": "failed", "t_exe": 7.2, "d_mean": 0.080, "d_final": 0.018}
+    assert eq11_cost(jammed, 15.0) > eq11_cost(rim, 15.0)  # the mean ranks them the wrong way
+    assert eq11_cost(jammed, 15.0, "final") == pytest.approx(1.0 + math.exp(0.018))
+    assert eq11_cost(jammed, 15.0, "final") < eq11_cost(rim, 15.0, "final")
+    ok = {"outcome": "succeeded", "t_exe": 6.0, "d_mean": 0.05, "d_final": 0.0}
+    assert eq11_cost(ok, 15.0, "final") == eq11_cost(ok, 15.0) == pytest.approx(0.4)
+
+
 def test_energy_cost_penalises_failure_above_every_success():
     assert energy_cost({"outcome": "succeeded", "tank_final": 0.3}, 1.5, 32.0) == pytest.approx(0.3)
     low = energy_cost({"outcome": "failed", "tank_final": 0.05}, 0.5, 32.0)

@@ -54,7 +54,7 @@ def test_run_from_table1_perturbed_checkpointed_and_paired(tmp_path, fake):
     if cmp["n"] == 2:  # both repeats' learned means succeeded somewhere: BT 1 s shorter, paired
         assert cmp["mean_diff"] == pytest.approx(-1.0, abs=0.5)
     md = (tmp_path / "learning-insertion.md").read_text()
-    assert "52.9 %" in md and "Table I exactly" in md and "±0.5 mm" in md
+    assert "52.9 %" in md and "Table I exactly" in md and f"±{1e3 * li.OFFSET:g} mm (x, y)" in md
     assert (tmp_path / "learning-insertion.png").stat().st_size > 5000
 
     # a rerun with more repeats runs only the new repeat's jobs (the rest from the checkpoint)

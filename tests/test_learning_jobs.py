@@ -67,6 +67,8 @@ def test_bad_input_before_any_rollout(tmp_path):
         LearningJob.create(JobConfig("insertion", ["nope"]), store)
     with pytest.raises(LearningInputError, match="(?s)fixed: .*a_rz"):
         LearningJob.create(JobConfig("insertion", ["a_x"], fixed={"a_rz": 99}), store)
+    with pytest.raises(LearningInputError, match="failure_distance: 'last' is not one of mean, final"):
+        LearningJob.create(JobConfig("insertion", ["a_x"], failure_distance="last"), store)
     assert store.jobs() == []  # nothing recorded
 
 

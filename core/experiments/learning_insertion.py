@@ -62,18 +62,28 @@ METHODS = ("bt", "fsm")
 PAPER_REPEATS = 10
 UPDATES, ROLLOUTS = 10, 10  # the paper's K = 10; its number of updates is not published
 SD0 = 0.1  # of each box width: the job default (JobConfig.sd0_frac), so a_rz can leave Table I in a few updates
-OFFSET = 0.0005  # m, fixture offset half-range per roll-out (x and y)
+#: m, fixture offset half-range per roll-out (x and y). Not the issue's ±0.5 mm: in this
+#: simulator the pressed peg A does not slide under the wiggle (models/CONTACT.md §8's joint
+#: friction, the board's μ), so a fresh insertion absorbs ≈ 0.1 mm only. Measured 2026-12-24, t_max
+#: 15 s, no search stop, sensor seed 1: a_rz = 0.5 N·m succeeds at 0, (±0.05, −0.05), (+0.05,
+#: +0.05), +0.1 x, ±0.1 y mm and times out at depth 0 at (−0.05, +0.05), −0.1 x, ±0.2–0.3 mm x
+#: and ±0.3 mm y; with ±0.5 mm every roll-out of a 5-update job timed out at the rim, whatever
+#: its parameters, so eq. 11 was the same for all and there was nothing to learn from
+OFFSET = 0.00005
+#: eq. 11's d on failure: where the roll-out ended (core.learning.cost: the run's mean is mostly
+#: its approach, and PI^BB learned from that)
+FAILURE_DISTANCE = "final"
 N_EVAL = 10  # perturbed scenes each learned mean (and Table I) is evaluated on
 PAPER = {"A": 0.529, "C": 0.456}  # how much faster the BT's insertion phase is
 #: changes when what a checkpointed job means changes (start, learned set, perturbation, eval)
-PROTOCOL = "table1-start/offset0.5mm/sd0.1/no-search-stop/v2"
+PROTOCOL = "table1-start/offset0.05mm/sd0.1/no-search-stop/d-final/v3"
 
 
 def job_config(obj: str, method: str, seed: int, updates: int, k: int, workers: int,
                start: dict | None = None, offset: float = OFFSET) -> JobConfig:
     return JobConfig("insertion", list(PARAMS), algorithm="pibb", updates=updates, rollouts=k, seed=seed,
                      fixed={**START, **(start or {}), "object": obj, "method": method}, sd0_frac=SD0,
-                     offset_half_range=offset, workers=workers)
+                     offset_half_range=offset, workers=workers, failure_distance=FAILURE_DISTANCE)
 
 
 def insertion_cost(r: dict, t_max: float = T_MAX) -> float:
@@ -82,7 +92,7 @@ def insertion_cost(r: dict, t_max: float = T_MAX) -> float:
     t = r.get("t_exe")
     if t is not None and r.get("t_contact") is not None:
         t = float(t) - float(r["t_contact"])
-    return eq11_cost({**r, "t_exe": t}, t_max)
+    return eq11_cost({**r, "t_exe": t}, t_max, FAILURE_DISTANCE)
 
 
 def eval_specs(obj: str, method: str, params: dict, n: int = N_EVAL) -> list[RolloutSpec]:
@@ -93,7 +103,7 @@ def eval_specs(obj: str, method: str, params: dict, n: int = N_EVAL) -> list[Rol
 
 
 def _eval_rows(results: list[dict]) -> list[dict]:
-    return [{"outcome": r["outcome"], "t_exe": r.get("t_exe"), "t_insert": t_insert(r), "cost": eq11_cost(r, T_MAX),
+    return [{"outcome": r["outcome"], "t_exe": r.get("t_exe"), "t_insert": t_insert(r), "cost": eq11_cost(r, T_MAX, FAILURE_DISTANCE),
              "failure_reason": r.get("failure_reason"), "offset": r.get("offset")} for r in results]
 
 
@@ -361,7 +371,8 @@ def _md(d: dict) -> list[str]:
          f" of {sz['updates']} updates × K = {sz['rollouts']} roll-outs (paper: 10 repeats, K = 10, updates not "
          f"published), learning {', '.join(sz['params'])} (7 of Table I's 18) from Table I exactly, σ₀ = "
          f"{100 * sz['sd0_frac']:.0f} % of each box. Every roll-out's peg board is offset uniformly in "
-         f"±{1e3 * sz.get('offset_half_range_m', OFFSET):.1f} mm (x, y), sensor model on, both from the roll-out's seed.", "",
+         f"±{1e3 * sz.get('offset_half_range_m', OFFSET):g} mm (x, y), sensor model on, both from the roll-out's seed "
+         "(not ±0.5 mm: below).", "",
          "Jobs finished per object × method: " + ", ".join(f"{k} {len(v)}" for k, v in d["runs"].items()) + ".", "",
          "![cost per update](learning-insertion.png)", "",
          f"Evaluation: Table I and each repeat's learned mean on the same {n_eval} perturbed scenes.", "",
@@ -412,11 +423,21 @@ def _md(d: dict) -> list[str]:
           "scenes (search_force_limit) before the wiggle could work (measured in a first run of this protocol).",
           "- eq. 11 counts a failure at t_max (J = 1 + e^d), however early a guard ended it (core/learning/cost.py): "
           "with t_exe/t_max the first run's PI^BB learned to fail sooner (a_z 4.9 → 8.5 N in 6 updates).",
+          "- eq. 11's d of a failure is the distance to the goal **where the roll-out ended** (`d_final`, m), not the "
+          "run's mean distance: the mean is mostly the approach (76 mm for a peg that never entered the hole), and "
+          "from Table I PI^BB learned from that (K_xyz 524 → 10 N/m in 5 updates, measured 2026-12-24) instead of "
+          "how deep the peg got (core/learning/cost.py).",
+          "- The board offset is ±0.05 mm, not ±0.5 mm: the pressed peg A does not slide under the wiggle in this "
+          "simulator, so a fresh insertion absorbs ≈ 0.1 mm only (measured at a_rz = 0.5 N·m: 0, (±0.05, −0.05), "
+          "(+0.05, +0.05) mm, +0.1 mm in x and ±0.1 mm in y succeed; (−0.05, +0.05), −0.1 mm in x and ±0.2–0.3 mm "
+          "time out at the rim); at ±0.5 mm every roll-out of a 5-update job timed out at the rim whatever its "
+          "parameters, so every cost was the same and nothing could be learned (OFFSET in "
+          "core/experiments/learning_insertion.py).",
           "", *clearance_md(OBJECTS), "",
           "- B and C scale a_rx, a_ry by their simulated clearance over A's and stop the approach 20 mm above the "
           "hole (core/skills/insertion_params.py).",
-          f"- t_max = {T_MAX:g} s per roll-out; eq. 11's d is the skill's mean distance to the goal in m, so e^d ≈ 1 "
-          "and a failure costs ≈ 1 + t_exe/t_max.",
+          f"- t_max = {T_MAX:g} s per roll-out; d is in m, so a failure costs 2.0–2.04 (40 mm left: 2.041) and PI^BB's "
+          "normalised costs (eq. 13) rank failures by how deep the peg got.",
           "- The insertion-phase time is chaotic to ±0.1 s (core/skills/README.md), so small differences are noise.",
           f"- {describe_sensing(per_rollout=True)}",
           "- The learned means become the preset `learned` of insertion (core/skills/learned_insertion.json, per "

@@ -42,6 +42,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--min-sd", type=float, default=0.0, help="PI^BB: floor of σ, fraction of the box width (default 0)")
     p.add_argument("--offset", type=float, default=0.0,
                    help="random fixture offset per roll-out, uniform in ±OFFSET m (default 0: nominal scene)")
+    p.add_argument("--failure-distance", choices=("mean", "final"), default="mean",
+                   help="eq. 11's d for a failed roll-out: the run's mean distance to the goal (A.1, default) "
+                        "or where it ended (core/learning/cost.py says when that matters)")
     p.add_argument("--db", default="sqlite:///reconcell.db", help="SQLAlchemy URL (default sqlite:///reconcell.db)")
     p.add_argument("--resume", metavar="JOB", help="continue the job JOB from its last checkpoint")
     p.add_argument("--plot", metavar="FILE.png", help="save the learning curve")
@@ -71,7 +74,8 @@ def _config(a):
     return JobConfig(skill=a.skill, params=[s.strip() for s in a.params.split(",") if s.strip()],
                      algorithm=a.algorithm, updates=a.updates, rollouts=a.rollouts, seed=a.seed, fixed=fixed,
                      sd0_frac=a.sd0, min_sd_frac=a.min_sd, offset_half_range=a.offset,
-                     executor=a.executor or "pool", workers=2 if a.workers is None else a.workers, address=a.address)
+                     executor=a.executor or "pool", workers=2 if a.workers is None else a.workers, address=a.address,
+                     failure_distance=a.failure_distance)
 
 
 def main(a) -> int:

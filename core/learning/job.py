@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from core.learning.cmaes import CMAES
-from core.learning.cost import energy_cost, eq11_cost
+from core.learning.cost import FAILURE_DISTANCES, energy_cost, eq11_cost
 from core.learning.executors import make_executor
 from core.learning.pibb import PIBB
 from core.learning.rollout import RolloutSpec
@@ -52,6 +52,8 @@ class JobConfig:
     min_sd_frac: float = 0.0
     tank_eps: float = 0.05  # J, ε of the task-energy tank
     offset_half_range: float = 0.0  # m, random fixture offset per roll-out (0: nominal scene)
+    #: eq. 11's d on failure: the run's mean distance to the goal, or where it ended (core.learning.cost)
+    failure_distance: str = "mean"
     executor: str = "pool"
     workers: int = 2
     address: str | None = None
@@ -71,6 +73,9 @@ class JobConfig:
             raise LearningInputError(f"sd0_frac: must be in (0, 1], got {self.sd0_frac!r}")
         if not (0.0 <= self.tank_eps <= 1.0):
             raise LearningInputError(f"tank_eps: must be in [0, 1] J, got {self.tank_eps!r}")
+        if self.failure_distance not in FAILURE_DISTANCES:
+            raise LearningInputError(f"failure_distance: {self.failure_distance!r} is not one of "
+                                     f"{', '.join(FAILURE_DISTANCES)}")
         if not (0.0 <= self.offset_half_range <= 0.005):
             raise LearningInputError(f"offset_half_range: must be in [0, 0.005] m, got {self.offset_half_range!r}")
         space = make_space(self.skill, self.params, allow_tank=True)
@@ -199,7 +204,7 @@ class LearningJob:
         if self.config.energy_task:
             e0 = float(self.space.as_dict(sample)[TANK_PARAM])
             return energy_cost(result, e0, self.space.upper[self.space.names.index(TANK_PARAM)])
-        return eq11_cost(result, self.t_max())
+        return eq11_cost(result, self.t_max(), self.config.failure_distance)
 
     # ---- running -----------------------------------------------------------------------------
     def step(self, ex, on_result: Callable[[int, dict], None] | None = None) -> tuple[list[dict], float]:

@@ -101,7 +101,7 @@ class LearningService:
         cfg = JobConfig(body.skill, list(body.params), algorithm=body.algorithm, updates=body.updates,
                         rollouts=body.rollouts, seed=body.seed, fixed=fixed, sd0_frac=body.sd0_frac,
                         offset_half_range=body.offset_half_range, executor=body.executor, workers=body.workers,
-                        address=body.address)
+                        address=body.address, failure_distance=body.failure_distance)
         self._settle()
         with self._lock:
             self._refuse_if_busy()
