@@ -45,7 +45,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from core.exceptions.cli import DEFAULT_MODEL
-from core.exceptions.strategy import propose
+from core.exceptions.strategy import class_axis, classifier_offset_base, propose
 from core.experiments.report import git_commit
 from server.db import ExceptionRow
 from server.operator import PROFILES, SimulatedOperator
@@ -384,7 +384,10 @@ def lwr_study(kb, db, stop, rows: list[dict]) -> dict:
         if not avail or any(d.stop_offset_base is None for d in avail):
             continue
         truth = _truth(r, R)  # the run's first exception: its attempt aimed at the nominal target
-        axis = 0 if ctx.level2[0] == "x" else 1
+        alone = classifier_offset_base(ctx.level2, ctx.magnitude_m)  # the classifier alone
+        if alone is None:  # a class not named axis + sign: no axis to measure along
+            continue
+        axis = class_axis(ctx.level2)
 
         def err(ds):
             st = propose(ctx, ds, kb.lwr)
@@ -392,9 +395,6 @@ def lwr_study(kb, db, stop, rows: list[dict]) -> dict:
                 return None
             e = np.asarray(st.end_rel_target_base[:2]) - truth
             return [float(e[axis]), float(e[1 - axis])]
-        sign = 1.0 if ctx.level2[1] == "+" else -1.0
-        alone = np.zeros(2)
-        alone[axis] = sign * ctx.magnitude_m
         nearest = min(avail, key=lambda d: abs(d.context.magnitude_m - ctx.magnitude_m))
         entry = {"fault": r["fault"], "n_available": len(avail), "nearest": err([nearest]), "latest": err([avail[-1]]),
                  "all": err(avail),

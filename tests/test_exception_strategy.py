@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from core.exceptions.correction import time_normalise
-from core.exceptions.strategy import Demonstration, ExceptionContext, LWRParams, propose
+from core.exceptions.strategy import (Demonstration, ExceptionContext, LWRParams, class_axis, class_sign,
+                                     classifier_offset_base, propose)
 from loop_support import context, correction
 
 
@@ -200,3 +201,10 @@ def test_a_novel_kind_is_learnt_from_its_own_demonstrations_only():
     np.testing.assert_allclose(st.end_rel_target_base[:2], [-0.005, 0.0015], atol=1e-4)
     assert propose(context(-0.005), _demos() + novel).correction_ids == (1, 2)
     assert propose(context(-0.005), novel) is None
+
+
+def test_the_classifiers_own_offset_is_sign_times_magnitude_along_its_axis():
+    np.testing.assert_allclose(classifier_offset_base("x-", 0.006), [-0.006, 0.0])
+    np.testing.assert_allclose(classifier_offset_base("y+", 0.004), [0.0, 0.004])
+    assert class_axis("y-") == 1 and class_sign("y-") == -1.0 and class_sign("x+") == 1.0
+    assert classifier_offset_base("grasp", 0.003) is None and classifier_offset_base("unclassified", 0.0) is None

@@ -237,6 +237,23 @@ def class_axis(level2: str) -> int | None:
     return None
 
 
+def class_sign(level2: str) -> float:
+    """+1 for a class named axis + ``+``, −1 for one named axis + ``-`` (the direction the class
+    says the goal lies in along :func:`class_axis`)."""
+    return 1.0 if level2[1:2] == "+" else -1.0
+
+
+def classifier_offset_base(level2: str, magnitude_m: float) -> np.ndarray | None:
+    """Where the classifier alone puts the goal relative to the attempt's target (base x, y, m):
+    sign · magnitude along the class's axis, 0 across; None for a class not named axis + sign."""
+    k = class_axis(level2)
+    if k is None:
+        return None
+    out = np.zeros(2)
+    out[k] = class_sign(level2) * float(magnitude_m)
+    return out
+
+
 def _agrees(d: Demonstration, level2: str) -> bool:
     """Does the demonstration move the way its class says (``x-``: toward −x, …)? One whose
     goal lies mostly across the class's axis, or against it, was filed under a wrong direction by
@@ -245,7 +262,7 @@ def _agrees(d: Demonstration, level2: str) -> bool:
     k = class_axis(level2)
     if k is None:
         return True
-    sign = 1.0 if level2[1] == "+" else -1.0
+    sign = class_sign(level2)
     if d.stop_offset_base is not None:  # the goal relative to the attempt's target
         v = np.asarray(d.stop_offset_base, float).reshape(3) + summarise(d.samples).p_end_rel_base
     else:
@@ -286,8 +303,7 @@ def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
     j = 3 * p.n_points + 5  # the end relative to the target in Y's columns
     prior = p.magnitude_prior and along is not None and anchored
     if prior:  # the residual of the end along the axis from sign · magnitude (m)
-        sign = 1.0 if query.level2[1] == "+" else -1.0
-        Y[:, j + along] -= sign * m * p.magnitude_scale
+        Y[:, j + along] -= class_sign(query.level2) * m * p.magnitude_scale
     if len(demos) == 1:
         y = Y[0].copy()
     else:
@@ -304,7 +320,7 @@ def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
     if prior:
         if not p.residual_slope:
             y[j + along] = (w * Y[:, j + along]).sum() / w.sum()
-        y[j + along] += sign * mq * p.magnitude_scale
+        y[j + along] += class_sign(query.level2) * mq * p.magnitude_scale
     k = 3 * p.n_points
     disp = y[k:k + 3]
     axis = np.asarray(approach_axis_base, float)

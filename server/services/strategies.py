@@ -25,7 +25,7 @@ import numpy as np
 from core.control.replay import StrategyReplay  # imported here: not on the exception's clock
 from core.exceptions.features import FT_NAMES
 from core.exceptions.knowledge import NotFound
-from core.exceptions.strategy import ExceptionContext, anchored_trajectory, class_axis, direct_strategy
+from core.exceptions.strategy import ExceptionContext, anchored_trajectory, classifier_offset_base, direct_strategy
 from server.db import ExceptionRow, RunRow, unpack_arrays
 from server.errors import ApiError, conflict, not_found
 from server.services import catalog
@@ -276,10 +276,10 @@ class StrategyService:
             return self.kb.strategy_for(ctx, stop_offset=self._stop_offset)
         end = np.zeros(3)
         if self.policy == "context":
-            k = class_axis(ctx.level2)
-            if k is None:
+            off = classifier_offset_base(ctx.level2, ctx.magnitude_m)
+            if off is None:
                 return None
-            end[k] = (1.0 if ctx.level2[1] == "+" else -1.0) * ctx.magnitude_m
+            end[:2] = off
         return direct_strategy(ctx.level2, end)
 
     @staticmethod
@@ -287,12 +287,10 @@ class StrategyService:
         """Where the classifier alone would aim (base x, y, m): sign · magnitude along the class's
         axis from this attempt's target, plus the resumed search's ``aim``; None for a class that
         is not axis + sign."""
-        k = class_axis(ctx.level2)
-        if k is None:
+        off = classifier_offset_base(ctx.level2, ctx.magnitude_m)
+        if off is None:
             return None
-        out = np.asarray(ep.p_task_base, float)[:2] + np.asarray(aim, float).reshape(2)
-        out[k] += (1.0 if ctx.level2[1] == "+" else -1.0) * ctx.magnitude_m
-        return out
+        return np.asarray(ep.p_task_base, float)[:2] + np.asarray(aim, float).reshape(2) + off
 
     def _unplayable(self, ep: Episode, ctx, st, skill: str, why: str) -> bool:
         """The strategy could not be built or started: counted as a failed use of its class (so a
