@@ -413,11 +413,26 @@ def _md(d: dict) -> list[str]:
         L.append(f"| {obj} | {'–' if a is None else f'{100 * a:+.1f} %'} | {ti['n']} | {_p(ti['t_p'])} | "
                  f"{_p(ti['wilcoxon_p'])} | {fmt(100 * su['mean_a'], '.0f')} % vs {fmt(100 * su['mean_b'], '.0f')} % | "
                  f"{_p(su['wilcoxon_p'])} | {'–' if b0 is None else f'{100 * b0:+.1f} %'} | {100 * PAPER[obj]:.1f} % |")
+    L += ["", "What the repeats learned: the learned mean of each parameter, mean ± sd over the repeats, beside Table I; "
+          "and the repeats whose learned mean succeeded on no evaluation scene (they are left out of the paired "
+          "insertion-phase test above).", "",
+          "| arm | " + " | ".join(PARAMS) + " | repeats failing every evaluation scene |",
+          "|---|" + "---|" * (len(PARAMS) + 1),
+          "| Table I | " + " | ".join(f"{TABLE1[p]:g}" for p in PARAMS) + " | |"]
+    for arm, reps in d["runs"].items():
+        if not reps:
+            continue
+        vals = {p: [r["mean"][p] for r in reps] for p in PARAMS}
+        dead = [r for r in reps if not any(e["outcome"] == "succeeded" for e in r["eval"])]
+        why = ", ".join(f"#{r['repeat']} ({sum(map(sum, r['success']))} of {sum(map(len, r['success']))} roll-outs "
+                        f"succeeded while learning)" for r in dead) or "none"
+        L.append(f"| {arm} | " + " | ".join(f"{np.mean(v):.3g} ± {np.std(v):.2g}" for v in vals.values()) + f" | {why} |")
     L += ["", "With n repeats the exact two-sided Wilcoxon p is at least 2/2ⁿ (0.25 for n = 3, 0.0625 for n = 5, "
           "0.002 for n = 10): below 5 repeats only the t-test can reach p < 0.05.", "",
           "## Simulation settings that change these numbers", "",
-          "- Start: Table I exactly; its a_rz = 3.228 N·m jams the welded box A in this simulation "
-          "(bt-vs-fsm-table1), which is what learning has to fix here.",
+          "- Start: Table I exactly; with its a_rz = 3.228 N·m the welded box A jams or times out in this simulation "
+          "(bt-vs-fsm-table1, and every Table I evaluation of A above), so there is something to learn. The learned "
+          "means did not mainly lower a_rz (it stays near 3 N·m): the table of learned values says what moved.",
           "- A.4 §3.2's 10 N stop while searching is off (f_search_stop = 100 N, its maximum): it is the exception "
           "loop's trigger, not part of A.1's skill, and with it Table I stopped on A at ≈ 8 s in 5 of 5 evaluation "
           "scenes (search_force_limit) before the wiggle could work (measured in a first run of this protocol).",
