@@ -203,7 +203,10 @@ def _constrained_short(d: dict) -> tuple[str, str]:
 
 def _learning_short(d: dict) -> tuple[str, str]:
     s = d["summary"]
-    return ("BT insertion phase faster: " + ", ".join(f"{o} {_faster(s.get(f'{o}_bt_faster_final'))}" for o in "AC")
+    def p(o):  # the paired t-test over the repeats
+        tp = ((s.get(f"{o}_bt_vs_fsm") or {}).get("t_insert") or {}).get("t_p")
+        return "" if tp is None else f" (t-test p = {tp:.2g})"
+    return ("BT insertion phase faster: " + ", ".join(f"{o} {_faster(s.get(f'{o}_bt_faster_final'))}{p(o)}" for o in "AC")
             + f" ({_repeats(d['sizes'])})", "A 52.9 %, C 45.6 %")
 
 
@@ -289,6 +292,10 @@ ROWS: list[Row] = [
     Row("bt-vs-fsm", "A.1 §III-A", "BT vs FSM, object A, 100 samples around Table I with a_rz = 0.5 N·m", _bt,
         _bt_short),
     Row("bt-vs-fsm-table1", "A.1 §III-A", "the same, around Table I exactly", _bt, _bt_short),
+    Row("bt-vs-fsm-learned-bt", "A.1 §III-A", "the same, around the BT's policy learned from Table I on A", _bt,
+        _bt_short),
+    Row("bt-vs-fsm-learned-fsm", "A.1 §III-A", "the same, around the FSM's policy learned from Table I on A", _bt,
+        _bt_short),
     Row("insertion-objects", "A.1 §III-C", "objects A–D, nominal + 10 randomised trials each (a_rz = 0.5 N·m)",
         _objects, _objects_short),
     Row("wiping", "A.2 §V", "20 s wiping over the curved surface", _wiping, _wiping_short),
@@ -296,7 +303,7 @@ ROWS: list[Row] = [
         _constrained_short),
     Row("unscrewing", "A.3 §IV", "nominal + 20 randomised trials (offsets, parameters, pushes)", _constrained,
         _constrained_short),
-    Row("learning-insertion", "A.1 §III-B", "PI^BB on A and C, BT vs FSM (reduced size)", _learning,
+    Row("learning-insertion", "A.1 §III-B", "PI^BB from Table I on A and C, BT vs FSM, K = 10, board ±0.05 mm", _learning,
         _learning_short),
     Row("transfer", "A.1 §III-C", "A's policy zero-shot on B, C, D and fine-tuned (reduced size)", _transfer,
         _transfer_short),

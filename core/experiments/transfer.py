@@ -200,7 +200,7 @@ def _md(d: dict) -> list[str]:
           "- Object C's clearance is simulated at 0.05 mm (paper 0.025 mm); B and C scale a_rx, a_ry by 0.5 and stop "
           "the approach 20 mm above the hole (per-object defaults from geometry; the paper publishes none).",
           "- The zero-shot runs draw their parameters from A's final PI^BB distribution (the paper's runs vary by "
-          f"the real robot's noise); each run's board is offset in ±{1e3 * OFFSET:.1f} mm and meets its own seeded "
+          f"the real robot's noise); each run's board is offset in ±{1e3 * OFFSET:g} mm and meets its own seeded "
           "sensor noise, the same for BT and FSM.",
           f"- {describe_sensing(per_rollout=True)}",
           "- A's policies were learned from Table I (learning-insertion); the other parameters are learning-insertion's "
