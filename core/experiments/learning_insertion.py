@@ -422,11 +422,11 @@ def _md(d: dict) -> list[str]:
     for arm, reps in d["runs"].items():
         if not reps:
             continue
-        vals = {p: [r["mean"][p] for r in reps] for p in PARAMS}
+        vals = {p: [r["mean"][p] for r in reps if p in r.get("mean", {})] for p in PARAMS}
         dead = [r for r in reps if not any(e["outcome"] == "succeeded" for e in r["eval"])]
         why = ", ".join(f"#{r['repeat']} ({sum(map(sum, r['success']))} of {sum(map(len, r['success']))} roll-outs "
                         f"succeeded while learning)" for r in dead) or "none"
-        L.append(f"| {arm} | " + " | ".join(f"{np.mean(v):.3g} ± {np.std(v):.2g}" for v in vals.values()) + f" | {why} |")
+        L.append(f"| {arm} | " + " | ".join(f"{np.mean(v):.3g} ± {np.std(v):.2g}" if v else "–" for v in vals.values()) + f" | {why} |")
     L += ["", "With n repeats the exact two-sided Wilcoxon p is at least 2/2ⁿ (0.25 for n = 3, 0.0625 for n = 5, "
           "0.002 for n = 10): below 5 repeats only the t-test can reach p < 0.05.", "",
           "## Simulation settings that change these numbers", "",
