@@ -13,6 +13,7 @@ import json
 import sys
 
 from core.control.task_energy import TANK_PARAM
+from core.learning.cost import FAILURE_DISTANCES
 from core.learning.plots import learning_curve
 
 
@@ -42,7 +43,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--min-sd", type=float, default=0.0, help="PI^BB: floor of σ, fraction of the box width (default 0)")
     p.add_argument("--offset", type=float, default=0.0,
                    help="random fixture offset per roll-out, uniform in ±OFFSET m (default 0: nominal scene)")
-    p.add_argument("--failure-distance", choices=("mean", "final"), default="mean",
+    p.add_argument("--failure-distance", choices=FAILURE_DISTANCES, default="mean",
                    help="eq. 11's d for a failed roll-out: the run's mean distance to the goal (A.1, default) "
                         "or where it ended (core/learning/cost.py says when that matters)")
     p.add_argument("--db", default="sqlite:///reconcell.db", help="SQLAlchemy URL (default sqlite:///reconcell.db)")
