@@ -6,7 +6,7 @@ import math
 import pytest
 
 from core.experiments.learning_insertion import summarise as summarise_learning
-from core.experiments.transfer import convergence_update
+from core.experiments.transfer import between_repeat_variance, convergence_update, settled_update
 from core.learning.cost import energy_cost, eq11_cost
 
 
@@ -54,24 +54,42 @@ def test_learning_summary_and_speed_up():
     assert convergence_update([1.4, 1.1]) is None
 
 
+def test_fine_tuning_settles_where_the_cost_stops_falling_and_its_variance_is_across_repeats():
+    # every update succeeds (J < 1) but the time still falls until update 3, then stays within 10 %
+    assert settled_update([0.9, 0.6, 0.41, 0.40, 0.42, 0.39]) == 3
+    assert settled_update([0.9, 0.6, 0.41, 0.40, 0.42, 0.39], tol=0.01) == 6
+    assert settled_update([0.5, 0.5, 0.5]) == 1
+    assert settled_update([0.5, 0.5, 0.9, 0.5, 0.5]) == 4  # a late excursion resets it
+    reps = [{"cost_mean": [1.0, 0.4, 0.4]}, {"cost_mean": [0.6, 0.4, 0.2]}]
+    assert between_repeat_variance(reps) == pytest.approx((0.08 + 0.0 + 0.02) / 3)
+    assert between_repeat_variance(reps[:1]) is None
+
+
 def test_transfer_summary_and_report_from_synthetic_runs():
     from core.experiments import transfer as tr
 
     zero = {f"{o}_{m}": {"runs": 4, "succeeded": 3 if m == "bt" else 1, "ci95": [0, 1],
                          "t_exe": {"mean": 9.0}, "t_insert": {"mean": 4.0}, "failures": ["timeout"]}
             for o in tr.OBJECTS for m in tr.METHODS}
-    fine = {f"{o}_{m}": [{"cost_mean": [1.2, 0.8] if m == "bt" else [1.3, 1.1], "cost_sd_last": 0.1 if m == "bt" else 0.2,
-                          "converged_at": 2 if m == "bt" else None, "mean": {}}]
+    fine = {f"{o}_{m}": [{"cost_mean": [1.2, 0.8, 0.5, 0.5] if m == "bt" else [1.3, 1.1, 0.9, 0.5],
+                          "cost_sd_last": 0.1 if m == "bt" else 0.2, "converged_at": 2 if m == "bt" else None,
+                          "mean": {}},
+                         {"cost_mean": [1.2, 0.6, 0.5, 0.5] if m == "bt" else [1.3, 1.3, 0.5, 0.5],
+                          "cost_sd_last": 0.1 if m == "bt" else 0.2, "converged_at": 2 if m == "bt" else 3, "mean": {}}]
             for o in tr.FINE_OBJECTS for m in tr.METHODS}
     s = tr.summarise(zero, fine)
     assert s["zero_shot_gain"] == pytest.approx(0.5)
     assert s["B"]["var_change"] == pytest.approx(-0.75)
+    assert s["B"]["settled_at"] == {"bt": [3, 3], "fsm": [4, 3]}
+    assert s["B"]["settled_faster"] == pytest.approx(1 - 3 / 3.5)
+    assert s["B"]["between_var_change"] == pytest.approx((0.02 / 4) / ((0.02 + 0.08) / 4) - 1)
     pol = {m: {"mean": {"a_x": 1.0}} for m in tr.METHODS}
     d = {"policies": pol, "zero_shot": zero, "fine_tuning": fine, "summary": s,
          "timing": {"wall_time_s": 1.0, "rollouts": 10, "sim_time_s": 5.0, "workers": 2},
          "sizes": {"zero_shot_runs": 4, "updates": 2, "rollouts": 6, "repeats": 1}}
     md = "\n".join(tr._md(d))
     assert "+50.0 points" in md and "not within the run" in md
+    assert "| B | 3.00 / 3.50 | +14.3 % |" in md
 
 
 def test_learning_report_from_synthetic_runs(tmp_path):

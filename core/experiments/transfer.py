@@ -8,9 +8,14 @@ run zero-shot on B, C and D, BT vs FSM, then fine-tuned from A on each object.
   (depth goal, tilt scale, approach height; core/skills/insertion_params.py) stay.
 - **Fine-tuning**: PI^BB from A's learned mean (σ₀ as in learning-insertion) on B, C and D (the
   paper gives numbers for B and D);
-  convergence = the first update whose mean roll-out cost is below the success boundary J = 1,
-  and the spread of the cost over the last update. Paper: B converges 33.3 % faster with the BT
-  and −49.4 % variance; D 1.7× faster, −66.2 % variance (5 repeats).
+  two measures of convergence: the first update whose mean roll-out cost is below the success
+  boundary J = 1 (:func:`convergence_update`), and the first from which the mean cost stays
+  within :data:`SETTLE_TOL` of where the run ends (:func:`settled_update`: the learning of the
+  time, after every roll-out already succeeds). Variance as the paper's Fig. 6 ("the experiment
+  is conducted five times, … the shaded area indicating the variance"): of the mean cost per
+  update across the repeats, averaged over the updates; the within-update spread of the last
+  update is reported beside it. Paper: B converges 33.3 % faster with the BT and −49.4 %
+  variance; D 1.7× faster, −66.2 % variance (5 repeats).
 
 Run: ``reconcell experiment transfer [--trials RUNS] [--workers W]`` (RUNS zero-shot runs per
 object and method, paper 100; fine-tuning sizes from ``RECONCELL_LEARN_UPDATES``/``_ROLLOUTS``
@@ -40,6 +45,8 @@ OBJECTS = ("B", "C", "D")
 FINE_OBJECTS = ("B", "C", "D")
 PAPER_RUNS = 100
 UPDATES, ROLLOUTS, REPEATS = 10, 10, 5  # the paper's fine-tuning: 5 runs per object
+#: relative band around the median of the last three updates' mean cost that a run has "settled" into
+SETTLE_TOL = 0.1
 PAPER = {"success_gain_overall": 0.227, "B_faster": 0.333, "B_var": -0.494, "D_faster": 1.7, "D_var": -0.662}
 
 
@@ -80,6 +87,32 @@ def convergence_update(cost_means: list[float]) -> int | None:
     return None
 
 
+def settled_update(cost_means: list[float], tol: float = SETTLE_TOL) -> int:
+    """1-based index of the first update from which every mean cost is within ``tol`` (relative)
+    of the run's final level, the median of its last three updates (all of them when fewer)."""
+    level = float(np.median(cost_means[-3:]))
+    at = len(cost_means)
+    for i in range(len(cost_means) - 1, -1, -1):
+        if abs(cost_means[i] - level) > tol * level:
+            break
+        at = i + 1
+    return at
+
+
+def between_repeat_variance(reps: list[dict]) -> float | None:
+    """Variance of the mean cost per update across the repeats (ddof 1), averaged over the
+    updates all repeats have; None with fewer than two repeats."""
+    if len(reps) < 2:
+        return None
+    n = min(len(r["cost_mean"]) for r in reps)
+    c = np.array([r["cost_mean"][:n] for r in reps], dtype=float)
+    return float(np.mean(np.var(c, axis=0, ddof=1)))
+
+
+def _relative(bt: float | None, fsm: float | None) -> float | None:
+    return (bt - fsm) / fsm if bt is not None and fsm else None
+
+
 def run(trials: int | None = None, workers: int = 2, out_dir: Path | None = None,
         source: Path | None = None) -> dict:
     n = trials or PAPER_RUNS
@@ -114,7 +147,8 @@ def run(trials: int | None = None, workers: int = 2, out_dir: Path | None = None
                     s = runner.learn(cfg, f"fine-tune {obj}_{m} #{rep}")
                     cm = [h["cost_mean"] for h in s["history"]]
                     reps.append({"cost_mean": cm, "cost_sd_last": s["history"][-1]["cost_sd"],
-                                 "converged_at": convergence_update(cm), "mean": s["mean"]})
+                                 "converged_at": convergence_update(cm), "settled_at": settled_update(cm),
+                                 "mean": s["mean"]})
                 fine[f"{obj}_{m}"] = reps
     finally:
         runner.close()
@@ -137,10 +171,17 @@ def summarise(zero: dict, fine: dict) -> dict:
     out["zero_shot_pairs"] = {"n": len(pairs), "only_bt": only_bt, "only_fsm": only_fsm,
                               "mcnemar_p": mcnemar_exact(only_bt, only_fsm)}
     for o in FINE_OBJECTS:
-        conv = {m: [r["converged_at"] for r in fine[f"{o}_{m}"]] for m in METHODS}
-        var = {m: float(np.mean([r["cost_sd_last"] ** 2 for r in fine[f"{o}_{m}"]])) for m in METHODS}
-        out[o] = {"converged_at": conv, "last_cost_var": var,
-                  "var_change": (var["bt"] - var["fsm"]) / var["fsm"] if var["fsm"] > 0 else None}
+        reps = {m: fine[f"{o}_{m}"] for m in METHODS}
+        conv = {m: [r["converged_at"] for r in reps[m]] for m in METHODS}
+        settled = {m: [r.get("settled_at") or settled_update(r["cost_mean"]) for r in reps[m]] for m in METHODS}
+        settled_mean = {m: float(np.mean(settled[m])) for m in METHODS}
+        var = {m: float(np.mean([r["cost_sd_last"] ** 2 for r in reps[m]])) for m in METHODS}
+        between = {m: between_repeat_variance(reps[m]) for m in METHODS}
+        out[o] = {"converged_at": conv, "settled_at": settled, "settled_mean": settled_mean,
+                  # > 0: the BT settles that fraction of the FSM's updates sooner (paper: B 33.3 %)
+                  "settled_faster": 1.0 - settled_mean["bt"] / settled_mean["fsm"],
+                  "between_repeat_var": between, "between_var_change": _relative(between["bt"], between["fsm"]),
+                  "last_cost_var": var, "var_change": _relative(var["bt"], var["fsm"])}
     return out
 
 
@@ -152,9 +193,13 @@ def _md(d: dict) -> list[str]:
          f"--workers {t['workers']}` (seed {SEED}, commit {d.get('commit') or git_commit()}). Wall time {t['wall_time_s']:.0f} s for "
          f"{t['rollouts']} roll-outs ({t['sim_time_s']:.0f} s simulated) on {t['workers']} worker process{'es' if t['workers'] != 1 else ''} "
          "(2 cores shared with other jobs).", "",
-         f"**Reduced size**: {sz['zero_shot_runs']} zero-shot runs per object and method (paper 100), fine-tuning "
-         f"{sz['repeats']} repeat(s) of {sz['updates']} updates × K = {sz['rollouts']} on {', '.join(FINE_OBJECTS)} (paper 5 repeats on B, C, D). Full: "
-         "`RECONCELL_LEARN_REPEATS=5 RECONCELL_LEARN_ROLLOUTS=10 reconcell experiment transfer --trials 100`.", "",
+         (f"**Reduced size**: {sz['zero_shot_runs']} zero-shot runs per object and method (paper 100), fine-tuning "
+          f"{sz['repeats']} repeat(s) of {sz['updates']} updates × K = {sz['rollouts']} on {', '.join(FINE_OBJECTS)} (paper 5 repeats on B, C, D). Full: "
+          "`RECONCELL_LEARN_REPEATS=5 RECONCELL_LEARN_ROLLOUTS=10 reconcell experiment transfer --trials 100`."
+          if sz["zero_shot_runs"] < PAPER_RUNS or sz["repeats"] < REPEATS or sz["rollouts"] < ROLLOUTS else
+          f"**The paper's size**: {sz['zero_shot_runs']} zero-shot runs per object and method, fine-tuning {sz['repeats']} "
+          f"repeats of {sz['updates']} updates × K = {sz['rollouts']} on {', '.join(FINE_OBJECTS)} (the paper does not "
+          "publish its number of updates)."), "",
          "A's policies (reports/learning-insertion.json, the repeat whose learned mean cost least): "
          + "; ".join(f"{m.upper()}: " + ", ".join(f"{k} = {v:.3g}" for k, v in d["policies"][m]["mean"].items())
                      for m in METHODS), "",
@@ -184,18 +229,25 @@ def _md(d: dict) -> list[str]:
     L += ["", f"Overall: BT {100 * zs['bt']:.0f} %, FSM {100 * zs['fsm']:.0f} %: {100 * s['zero_shot_gain']:+.1f} "
           f"points (paper: +{100 * PAPER['success_gain_overall']:.1f} %)" + _pairs_text(s.get("zero_shot_pairs")) + ".", "",
           "## Fine-tuning from A", "",
-          "| object | method | mean cost per update | first update with mean cost < 1 | cost variance, last update |",
-          "|---|---|---|---|---|"]
+          "| object | method | mean cost per update | first update with mean cost < 1 | settled from update | cost variance, last update |",
+          "|---|---|---|---|---|---|"]
     for o in FINE_OBJECTS:
         for m in METHODS:
             for r in d["fine_tuning"][f"{o}_{m}"]:
                 L.append(f"| {o} | {m.upper()} | {', '.join(f'{c:.3f}' for c in r['cost_mean'])} | "
                          f"{r['converged_at'] if r['converged_at'] is not None else 'not within the run'} | "
-                         f"{r['cost_sd_last'] ** 2:.4f} |")
-    L += ["", "Paper: B converges 33.3 % faster with the BT, −49.4 % variance; D 1.7× faster, −66.2 % variance.", ""]
+                         f"{r.get('settled_at') or settled_update(r['cost_mean'])} | {r['cost_sd_last'] ** 2:.4f} |")
+    L += ["", f"Settled: the first update from which the mean cost stays within {100 * SETTLE_TOL:.0f} % of the median of "
+          "the run's last three updates. Variance across repeats: of the mean cost per update, averaged over the updates "
+          "(the paper's Fig. 6 shades the variance over its five runs).", "",
+          "| object | settled from update, BT / FSM (mean) | BT settles sooner by | variance across repeats, BT / FSM | "
+          "change | within-update variance, last update, change |", "|---|---|---|---|---|---|"]
     for o in FINE_OBJECTS:
-        vc = s[o]["var_change"]
-        L.append(f"- {o}: variance of the last update's cost, BT vs FSM: {'–' if vc is None else f'{100 * vc:+.1f} %'}")
+        so = s[o]
+        sm, bv = so.get("settled_mean"), so.get("between_repeat_var") or {}
+        L.append(f"| {o} | {fmt(sm['bt']) if sm else '–'} / {fmt(sm['fsm']) if sm else '–'} | {_pct(so.get('settled_faster'))} | "
+                 f"{fmt(bv.get('bt'), '.4f')} / {fmt(bv.get('fsm'), '.4f')} | {_pct(so.get('between_var_change'))} | {_pct(so['var_change'])} |")
+    L += ["", "Paper: B converges 33.3 % faster with the BT, −49.4 % variance; D 1.7× faster, −66.2 % variance.", ""]
     L += ["", "## Simulation settings that change these numbers", "",
           "- Object C's clearance is simulated at 0.05 mm (paper 0.025 mm); B and C scale a_rx, a_ry by 0.5 and stop "
           "the approach 20 mm above the hole (per-object defaults from geometry; the paper publishes none).",
@@ -207,6 +259,10 @@ def _md(d: dict) -> list[str]:
           f"start (Table I, A.4's search stop off); t_max = 15 s: {_b_nominal()}, so a timeout (J ≥ 1) is B's usual "
           "failure here.", ""]
     return L
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:+.1f} %"
 
 
 def _pairs_text(p: dict | None) -> str:
