@@ -17,6 +17,8 @@ their results reached the driver: ``build`` (scene, Simulator, program), ``step`
 cell), ``gaps`` (a worker between two roll-outs or before its first: dispatch, pickling, the
 result's way back), ``tail`` (a worker idle at the end of an update, waiting for the slowest
 roll-out: imbalance), ``driver`` (costs, optimizer and checkpoint between two updates).
+``ceiling_2_workers``: 2 × a roll-out's wall time alone over its wall time when two run at once
+(the same roll-outs in pool_1 and pool_2), the most 2 workers can gain on this machine at its load.
 """
 
 from __future__ import annotations
@@ -186,6 +188,11 @@ def _report(a, exs, walls, ph, outcomes, proj, proj_sim, load0, ray_init, cluste
         out[f"in_flight_{name}"] = round(p["busy"] * len(w) / tot, 2)
         out[f"phases_s_per_update_{name}"] = {k: round(v, 3) for k, v in p.items()}
     out["speedup_2_workers"] = round(out["rollouts_per_min_pool_2"] / out["rollouts_per_min_pool_1"], 3)
+    # the same roll-outs (same results) take longer each when two run at once: shared caches and
+    # memory bandwidth of the two cores, and whatever else runs. 2 × (busy alone / busy two at
+    # once) is the most any schedule of 2 workers could reach on this machine at this load
+    out["rollout_slowdown_2_at_once"] = round(ph["pool_2"]["busy"] / ph["pool_1"]["busy"], 3)
+    out["ceiling_2_workers"] = round(2 * ph["pool_1"]["busy"] / ph["pool_2"]["busy"], 3)
     if "pool_2_fifo" in exs:
         out["speedup_2_workers_fifo"] = round(out["rollouts_per_min_pool_2_fifo"] / out["rollouts_per_min_pool_1"], 3)
     if "ray_2" in exs:
@@ -208,6 +215,8 @@ def _report(a, exs, walls, ph, outcomes, proj, proj_sim, load0, ray_init, cluste
     n = a.rollouts * a.rounds
     print(f"{ok}/{n} roll-outs succeeded; results identical on every executor: {same}")
     print("CPU share: CPU s a roll-out got per wall s (below 1: it waited for a core, the machine is loaded)")
+    print(f"a roll-out runs {out['rollout_slowdown_2_at_once']:.2f}× as long with two at once as alone: 2 workers "
+          f"can reach {out['ceiling_2_workers']:.2f}× at most here")
     print(f"goals: 2 workers ≥ 1.8× one (measured {out['speedup_2_workers']:.2f}×)"
           + (f"; Ray within 15 % of the pool (measured {out['ray_vs_pool_2']:.2f}×)" if "ray_2" in exs else "")
           + (f"; two-node cluster (1 CPU per node, {out['ray_cluster_nodes_used']} nodes ran roll-outs) vs a pool of 2 "
