@@ -105,6 +105,28 @@ def test_learning_report_from_synthetic_runs(tmp_path):
     assert "+50.0 %" in md and "52.9 %" in md
 
 
+def test_learning_report_says_why_an_object_does_not_reproduce_the_paper(tmp_path):
+    import json
+
+    from core.experiments import learning_insertion as li
+
+    start = {"start_success": 0.9, "start_t_insert": {"mean": 2.4}}
+    s = {"C_bt": {**start, "start_to_learned": {"t_insert_both_succeed": {"mean_diff": -0.1}}},
+         "C_fsm": {**start, "start_t_insert": {"mean": 3.0},
+                   "start_to_learned": {"t_insert_both_succeed": {"mean_diff": -0.6}}},
+         "C_bt_vs_fsm": {"t_insert": {"t_p": 0.4}}, "C_bt_faster_final": 0.03, "C_bt_faster_start": 0.2,
+         "A_bt_vs_fsm": {"t_insert": {"t_p": 0.01}}, "A_bt_faster_final": 0.4}
+    text = " ".join(li._not_reproduced(s))
+    assert "C: the paper's 45.6 % is not reproduced" in text and "A:" not in text
+    assert "already 20.0 % shorter" in text and "by 0.60 s and the BT's by 0.10 s" in text
+    assert "advantage is in the start" in text
+    s["C_bt"]["start_to_learned"]["t_insert_both_succeed"]["mean_diff"] = -0.9  # the BT gained more: no such claim
+    assert "advantage is in the start" not in " ".join(li._not_reproduced(s))
+    cc = tmp_path / "cc.json"
+    cc.write_text(json.dumps({"rows": [{"clearance_mm": 0.025, "timestep_ms": 1.0, "overlap_of_clearance": 0.61}]}))
+    assert "by 61 % of that gap" in li._clearance_tried(cc)
+
+
 def test_transfer_quotes_b_nominal_time_from_insertion_objects_and_seeds_each_zero_shot_run(tmp_path):
     """B's nominal time is read from insertion-objects' JSON (it changed with joint friction:
     a quoted figure went stale); each zero-shot run has its own sensor seed, BT and FSM paired."""

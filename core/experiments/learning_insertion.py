@@ -354,6 +354,46 @@ def _start_cell(v: dict) -> str:
     return f"{100 * v['start_success']:.0f} %, {fmt(v['start_t_insert']['mean'])}"
 
 
+def _not_reproduced(s: dict) -> list[str]:
+    """For each object where the BT's learned insertion phase is not faster than the FSM's at
+    p < 0.05: what the figures above say about why, from the same summary."""
+    L: list[str] = []
+    for obj in OBJECTS:
+        c = s.get(f"{obj}_bt_vs_fsm")
+        if c is None or (c["t_insert"]["t_p"] is not None and c["t_insert"]["t_p"] < 0.05
+                         and (s.get(f"{obj}_bt_faster_final") or 0) > 0):
+            continue
+        b, f = s[f"{obj}_bt"], s[f"{obj}_fsm"]
+        if "start_success" not in b or "start_success" not in f:
+            continue
+        db = (b.get("start_to_learned") or {}).get("t_insert_both_succeed", {}).get("mean_diff")
+        df = (f.get("start_to_learned") or {}).get("t_insert_both_succeed", {}).get("mean_diff")
+        b0 = s.get(f"{obj}_bt_faster_start")
+        L += ["", f"**{obj}: the paper's {100 * PAPER[obj]:.1f} % is not reproduced** (t-test p = {_p(c['t_insert']['t_p'])}). "
+              f"From Table I, {obj} already succeeds in {100 * b['start_success']:.0f} % (BT) and "
+              f"{100 * f['start_success']:.0f} % (FSM) of the evaluation scenes, and the BT's insertion phase is already "
+              f"{'–' if b0 is None else f'{100 * b0:.1f} %'} shorter than the FSM's "
+              f"({fmt(b['start_t_insert']['mean'])} s vs {fmt(f['start_t_insert']['mean'])} s). Learning then shortened "
+              f"the FSM's by {fmt(-df if df is not None else None)} s and the BT's by {fmt(-db if db is not None else None)} s "
+              "(scenes both succeed on, Table I → learned)"
+              + (", so the two end close together: here the contact-state estimator's advantage is in the start, not "
+                 "in what learning adds." if b0 is not None and b0 > 0 and df is not None and db is not None and df < db
+                 else ".") + (_clearance_tried() if obj == "C" else "")]
+    return L
+
+
+def _clearance_tried(source: Path | None = None) -> str:
+    """What clearance-c measured at the paper's 0.025 mm (read from its JSON, not quoted)."""
+    try:
+        rows = json.loads(Path(source or REPORTS_DIR / "clearance-c.json").read_text())["rows"]
+        r = next(r for r in rows if r["clearance_mm"] == 0.025 and r["timestep_ms"] == 1.0)
+    except (OSError, ValueError, KeyError, StopIteration):
+        return " The paper's 0.025 mm clearance: see reports/clearance-c.md."
+    return (f" Tried besides: the paper's own 0.025 mm clearance (reports/clearance-c.md): at the cell's 1 ms step the "
+            f"simulated peg overlaps the walls by {100 * r['overlap_of_clearance']:.0f} % of that gap, so C stays at "
+            "0.05 mm (×2).")
+
+
 def _md(d: dict) -> list[str]:
     t, sz, s = d["timing"], d["sizes"], d["summary"]
     done = sz.get("repeats_done", sz["repeats"])
@@ -413,6 +453,7 @@ def _md(d: dict) -> list[str]:
         L.append(f"| {obj} | {'–' if a is None else f'{100 * a:+.1f} %'} | {ti['n']} | {_p(ti['t_p'])} | "
                  f"{_p(ti['wilcoxon_p'])} | {fmt(100 * su['mean_a'], '.0f')} % vs {fmt(100 * su['mean_b'], '.0f')} % | "
                  f"{_p(su['wilcoxon_p'])} | {'–' if b0 is None else f'{100 * b0:+.1f} %'} | {100 * PAPER[obj]:.1f} % |")
+    L += _not_reproduced(s)
     L += ["", "What the repeats learned: the learned mean of each parameter, mean ± sd over the repeats, beside Table I; "
           "and the repeats whose learned mean succeeded on no evaluation scene (they are left out of the paired "
           "insertion-phase test above).", "",
