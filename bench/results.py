@@ -134,10 +134,11 @@ QUOTES: list[Quote] = [
           "≥ 10×", lambda f: f"BT {_f(f.get('insertion_bt_rtf'), '.1f')}×, FSM {_f(f.get('insertion_fsm_rtf'), '.1f')}×"),
     Quote("tree", "the insertion tree's own tick: py_trees' nodes and core.skills.nodes'", "–",
           lambda f: f"{_f(f.get('tree_tick_us_py_trees'), '.1f')} µs → {_f(f.get('tree_tick_us_nodes'), '.1f')} µs"),
-    Quote("learn", "learning roll-outs per minute: 1 and 2 pool workers, Ray beside the pool (one update of K = 10)",
-          "–", lambda f: f"1 worker {_f(f.get('rollouts_per_min_pool_1'), '.1f')}/min, 2 workers "
-                         f"{_f(f.get('rollouts_per_min_pool_2'), '.1f')}/min ({_f(f.get('speedup_2_workers'))}×; "
-                         f"projected from CPU time {_f(f.get('projected_speedup_pool_2'))}×), Ray "
+    Quote("learn", "learning roll-outs per minute: 1 and 2 pool workers, Ray beside the pool (updates of K = 10)",
+          "≥ 1.8×", lambda f: f"1 worker {_f(f.get('rollouts_per_min_pool_1'), '.1f')}/min, 2 workers "
+                         f"{_f(f.get('rollouts_per_min_pool_2'), '.1f')}/min ({_f(f.get('speedup_2_workers'))}×; at most "
+                         f"{_f(f.get('ceiling_2_workers', f.get('projected_speedup_pool_2')))}× here: a roll-out is "
+                         f"{_f(f.get('rollout_slowdown_2_at_once'))}× slower two at once), Ray "
                          f"{_f(f.get('ray_vs_pool_2'))}× the pool; identical results: {f.get('same_results')}"),
     Quote("strategy", "exception → strategy (knowledge base read + LWR over 20 corrections)", "< 200 ms",
           lambda f: f"{_f(f.get('strategy_ms'), '.1f')} ms ({f.get('db', '?')})"),
