@@ -177,7 +177,8 @@ def _report(a, exs, walls, ph, outcomes, proj, proj_sim, load0, ray_init, cluste
             print("-- then, one Ray per driver: the two-node cluster, in turn with a second pool of 2 --")
         tot = sum(w)
         rpm = a.rollouts * len(w) / tot * 60
-        p = {k: v / len(w) for k, v in ph[name].items()}
+        # per update, but "nodes" (the most nodes an update used) is a count, not a sum
+        p = {k: v if k == "nodes" else v / len(w) for k, v in ph[name].items()}
         # Σ roll-out wall / update wall: how many roll-outs ran at once on average
         print(f"{name:12s} {tot / len(w):9.2f} {rpm:14.1f} {p['busy'] * len(w) / tot:10.2f} | {'':21s} "
               f"{p['build']:6.2f} {p['step']:7.2f} {p['gaps']:6.2f} {p['tail']:6.2f} {p['driver']:6.2f} | "
@@ -192,7 +193,7 @@ def _report(a, exs, walls, ph, outcomes, proj, proj_sim, load0, ray_init, cluste
     # memory bandwidth of the two cores, and whatever else runs. 2 × (busy alone / busy two at
     # once) is the most any schedule of 2 workers could reach on this machine at this load
     out["rollout_slowdown_2_at_once"] = round(ph["pool_2"]["busy"] / ph["pool_1"]["busy"], 3)
-    out["ceiling_2_workers"] = round(2 * ph["pool_1"]["busy"] / ph["pool_2"]["busy"], 3)
+    out["ceiling_2_workers"] = round(2 / out["rollout_slowdown_2_at_once"], 3)
     if "pool_2_fifo" in exs:
         out["speedup_2_workers_fifo"] = round(out["rollouts_per_min_pool_2_fifo"] / out["rollouts_per_min_pool_1"], 3)
     if "ray_2" in exs:
