@@ -14,14 +14,33 @@ def test_plan_is_the_papers_180_plus_novel():
     cases = plan("A", seed=0, novel=12)
     main = [c for c in cases if c.kind in ("offset", "success")]
     assert len(main) == 180 and sum(c.kind == "success" for c in main) == 60
-    offs = sorted({(round(c.dx * 1e3), round(c.dy * 1e3)) for c in main if c.kind == "offset"})
-    assert len(offs) == 40 and all((dx == 0) != (dy == 0) for dx, dy in offs)
-    assert {abs(dx + dy) for dx, dy in offs} == set(range(1, 11))
-    assert all(sum(1 for c in main if (round(c.dx * 1e3), round(c.dy * 1e3)) == o) == 3 for o in offs)
+    def along(c):  # the fault's axis and its whole-mm offset along it
+        return c.axis, round((c.dx if c.axis == "x" else c.dy) * 1e3)
+
+    offs = sorted({along(c) for c in main if c.kind == "offset"})
+    assert len(offs) == 40 and {a for a, _ in offs} == {"x", "y"}
+    assert {abs(mm) for _, mm in offs} == set(range(1, 11))
+    assert all(sum(1 for c in main if c.kind == "offset" and along(c) == o) == 3 for o in offs)
+    # version 4: offset entries off their axis by ≤ 1 mm (≤ half the offset along) and grasped off
+    # centre by ≤ 2 mm per axis; error-free entries neither
+    off = [c for c in main if c.kind == "offset"]
+    across = np.array([abs(c.dy if c.axis == "x" else c.dx) for c in off])
+    main_mm = np.array([abs(c.dx if c.axis == "x" else c.dy) for c in off])
+    assert np.all(across <= np.minimum(1e-3, 0.5 * main_mm) + 1e-12) and across.max() > 0.8e-3
+    g = np.array([c.grasp[:2] for c in off])
+    assert np.all(np.abs(g) <= 2e-3) and np.abs(g).max() > 1.8e-3 and len(np.unique(g[:, 0])) == len(off)
+    assert all(c.grasp == (0,) * 5 and c.dx == c.dy == 0.0 for c in main if c.kind == "success")
+    assert all(labels_for_offset(c.dx, c.dy, c.axis).l3 == f"{c.axis}{'+' if along(c)[1] > 0 else '-'}{abs(along(c)[1])}"
+               for c in off)
     assert {c.kind for c in cases} - {"offset", "success"} == {"grasp", "deformed"}
     assert len({c.seed for c in cases}) == len(cases)
     assert [c.seed for c in plan("A", 0)] == [c.seed for c in cases]
     assert labels_for_offset(-0.006, 0.0).path() == "x / x- / x-6"
+    assert labels_for_offset(-0.006, 0.0008, "x").path() == "x / x- / x-6"
+    with pytest.raises(ValueError, match="both x and y"):
+        labels_for_offset(-0.006, 0.0008)
+    with pytest.raises(ValueError, match="along"):
+        labels_for_offset(-0.006, 0.0, "z")
 
 
 def test_generation_is_reproducible_and_round_trips(tmp_path):

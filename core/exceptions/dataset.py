@@ -1,8 +1,13 @@
 """The exception data set of A.4 §3.2, generated in simulation, and its one load function.
 
 Peg-in-hole with one object (A by default): the peg board is moved by −10…10 mm in x *or* y
-(base axes) in 1 mm steps; each of the 40 offsets is tried 3 times, plus 60 runs without offset:
-180 entries. The insertion skill aims at the nominal hole and stops on the A.4 10 N search stop
+(base axes) in 1 mm steps — the fault's axis, which the labels name —; each of the 40 offsets is
+tried 3 times, plus 60 runs without offset: 180 entries. Since version 4 an offset entry also
+moves the board across the fault's axis by U(−1, 1) mm (at most half the offset along it, so the
+class stays the larger axis) and holds the peg off the gripper's centre by U(−2, 2) mm per tool
+axis: real faults are never on one axis only, and a part picked from a magazine sits where the
+pick left it. Without them a model trained here named an x fault with +0.5 mm across and the
+peg 1.5 mm off in the gripper ``y / y+ / y+1`` (issue 20's campaign: 12 of its 50 faults). The insertion skill aims at the nominal hole and stops on the A.4 10 N search stop
 (``f_search_stop``); every run leaves an :class:`core.exceptions.record.ExceptionRecord`
 (successes too: the "no error" class). Skill parameters: Table I with ``a_rz`` = 0.5 N·m (the
 simulation-feasible wiggle, tests/test_skills_insertion.py). Repeats differ as real ones do:
@@ -10,9 +15,10 @@ simulation-feasible wiggle, tests/test_skills_insertion.py). Repeats differ as r
 - start pose: each attempt starts from the home joint angles + N(0, 2 mrad) per joint, so the
   approach, the moment of contact and the wiggle's phase at the stop differ;
 - grasp jitter: the peg sits in the tool shifted by N(0, 15 µm) in x and y and turned by
-  N(0, 0.5 mrad) about z (a models.tools.ToolFault the skill does not know about). Larger
-  jitter turns error-free runs into failures: A's clearance is 0.1 mm per side (measured: at
-  40 µm / 1 mrad, 2 of 6 error-free runs failed on the search stop);
+  N(0, 0.5 mrad) about z (a models.tools.ToolFault the skill does not know about), on top of
+  an offset entry's grasp offset above. Error-free entries keep only the jitter: A's clearance
+  is 0.1 mm per side, and larger jitter turns them into failures (measured: at 40 µm / 1 mrad,
+  2 of 6 error-free runs failed on the search stop);
 - sensing: the cell's own sensor model (core/cell/sensors.py: wrist F/T white noise and bias
   drift, joint-torque noise, encoder steps; its figures and sources are there), seeded per
   attempt, and the controllers' model mismatch; nothing is added on top. The record's frame
@@ -62,14 +68,17 @@ from core.skills.registry import get_skill, parse_params
 from models.tools import ToolFault
 from models.workcell import SceneConfig
 
-DATASET_VERSION = 3  # 2: the frame's depth and part masks through the sensor model, true parts kept;
-# 3: the frame from the fixed cell camera (its name, ROI offset and focal length kept)
+DATASET_VERSION = 4  # 2: the frame's depth and part masks through the sensor model, true parts kept;
+# 3: the frame from the fixed cell camera (its name, ROI offset and focal length kept);
+# 4: offset entries moved across their axis and grasped off centre (ACROSS_MAX_M, GRASP_OFFSET_M)
 OFFSETS_MM = [v for v in range(-10, 11) if v != 0]
 REPEATS = 3
 SUCCESSES = 60
 GRASP_JITTER_M = 1.5e-5
 GRASP_JITTER_RAD = 5e-4
 START_Q_JITTER_RAD = 2e-3
+ACROSS_MAX_M = 1e-3  # an offset entry's board offset across its axis: U(−1, 1) mm, ≤ half the offset along
+GRASP_OFFSET_M = 2e-3  # an offset entry's peg offset in the gripper: U(−2, 2) mm per tool axis
 MAX_ATTEMPTS = 3
 SKILL_PARAMS = {"a_rz": 0.5, "f_search_stop": 10.0}
 RING = "ring"  # the object name of the copper ring's data set
@@ -90,8 +99,9 @@ class Case:
     dy: float
     repeat: int
     seed: int
-    grasp: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)  # novel: dx dy rx ry rz
+    grasp: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)  # dx dy rx ry rz (m, rad, tool)
     bend: float = 0.0
+    axis: str = ""  # an offset entry's fault axis ("x" | "y"), the one its labels name
 
 
 def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
@@ -101,13 +111,18 @@ def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
         return plan_ring(seed)
     ss = np.random.SeedSequence(seed)
     cases: list[tuple] = []
+    # the across-axis and grasp offsets from their own stream (spawn key 2), so the cases' seeds,
+    # the novel kinds and the error-free entries are those of version 3
+    rng_off = np.random.default_rng(np.random.SeedSequence([seed, 2]))
     for axis in ("x", "y"):
         for mm in OFFSETS_MM:
             for r in range(REPEATS):
                 d = mm * 1e-3
-                cases.append(("offset", d if axis == "x" else 0.0, d if axis == "y" else 0.0, r, (0,) * 5, 0.0))
+                across = float(rng_off.uniform(-1.0, 1.0) * min(ACROSS_MAX_M, 0.5 * abs(d)))
+                g = (*(float(v) for v in rng_off.uniform(-GRASP_OFFSET_M, GRASP_OFFSET_M, 2)), 0.0, 0.0, 0.0)
+                cases.append(("offset", d if axis == "x" else across, d if axis == "y" else across, r, g, 0.0, axis))
     for r in range(SUCCESSES):
-        cases.append(("success", 0.0, 0.0, r, (0,) * 5, 0.0))
+        cases.append(("success", 0.0, 0.0, r, (0,) * 5, 0.0, ""))
     rng = np.random.default_rng(ss.spawn(1)[0])
     for r in range(novel):
         if r % 2 == 0:
@@ -116,12 +131,12 @@ def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
                 g = (float(sign[0] * rng.uniform(2e-3, 4e-3)), float(sign[1] * rng.uniform(0, 2e-3)), 0.0, 0.0, 0.0)
             else:
                 g = (0.0, 0.0, float(sign[0] * rng.uniform(0.05, 0.12)), float(sign[1] * rng.uniform(0, 0.05)), 0.0)
-            cases.append(("grasp", 0.0, 0.0, r, g, 0.0))
+            cases.append(("grasp", 0.0, 0.0, r, g, 0.0, ""))
         else:
-            cases.append(("deformed", 0.0, 0.0, r, (0,) * 5, float(rng.choice([-1, 1]) * rng.uniform(0.06, 0.15))))
+            cases.append(("deformed", 0.0, 0.0, r, (0,) * 5, float(rng.choice([-1, 1]) * rng.uniform(0.06, 0.15)), ""))
     seeds = ss.spawn(len(cases) + 1)[1:]
-    return [Case(i, obj, k, dx, dy, r, int(s.generate_state(1)[0]), g, b)
-            for i, ((k, dx, dy, r, g, b), s) in enumerate(zip(cases, seeds))]
+    return [Case(i, obj, k, dx, dy, r, int(s.generate_state(1)[0]), g, b, a)
+            for i, ((k, dx, dy, r, g, b, a), s) in enumerate(zip(cases, seeds))]
 
 
 def plan_ring(seed: int = 0) -> list[Case]:
@@ -200,7 +215,8 @@ def simulate_case(case: Case, seed: int) -> tuple[ExceptionRecord, Labels, str, 
         sc = sim.scene
         faults = {"fixture_offsets": {}, "target_error": [case.dx, case.dy], "tool_fault": sc.tool_fault.to_dict()}
     rec = make_record(sim, prog, reason=reason, faults=faults)
-    lab = labels_for_offset(case.dx, case.dy) if case.kind in ("offset", "success") else Labels(case.kind, "", "")
+    lab = labels_for_offset(case.dx, case.dy, case.axis or None) if case.kind in ("offset", "success") \
+        else Labels(case.kind, "", "")
     return rec, lab, outcome, cpu
 
 
@@ -208,7 +224,7 @@ def _row(case: Case, rec: ExceptionRecord, lab: Labels, outcome: str, cpu: float
     fr = rec.frame
     return {
         "index": case.index, "object": case.object, "kind": case.kind, "dx": case.dx, "dy": case.dy,
-        "repeat": case.repeat, "seed": case.seed, "label_l1": lab.l1, "label_l2": lab.l2, "label_l3": lab.l3,
+        "axis": case.axis, "grasp_dx": case.grasp[0], "grasp_dy": case.grasp[1], "repeat": case.repeat, "seed": case.seed, "label_l1": lab.l1, "label_l2": lab.l2, "label_l3": lab.l3,
         "outcome": outcome, "reason": rec.reason, "skill": rec.skill, "t": rec.t, "cpu_time": cpu,
         "params_json": json.dumps(rec.params), "faults_json": json.dumps(rec.faults),
         **{k: np.asarray(getattr(rec, k), float).reshape(-1).tolist() for k in (
@@ -262,6 +278,7 @@ def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 
             "reconcell.load_avg": f"{load0:.1f} / {os.getloadavg()[0]:.1f}",
             "reconcell.cpu_time_s": f"{sum(r.get('cpu_time', 0.0) for r in rows):.1f}",
             "reconcell.noise": json.dumps({"start_q_jitter_rad": START_Q_JITTER_RAD, "grasp_jitter_m": GRASP_JITTER_M, "grasp_jitter_rad": GRASP_JITTER_RAD,
+                                           "across_max_m": ACROSS_MAX_M, "grasp_offset_m": GRASP_OFFSET_M,
                                            "sensors": "core.cell.sensors.SensorConfig(), seeded per attempt"}),
             "reconcell.skill_params": json.dumps(RING_SKILL_PARAMS if obj == RING else SKILL_PARAMS),
             "reconcell.task": RING if obj == RING else f"insertion_{obj}"}

@@ -73,8 +73,14 @@ class Labels:
         return h.vector(self)
 
 
-def labels_for_offset(dx: float, dy: float) -> Labels:
-    """Labels of a board offset (dx, dy) in m, one of them zero, |·| rounded to whole mm."""
+def labels_for_offset(dx: float, dy: float, along: str | None = None) -> Labels:
+    """Labels of a board offset (dx, dy) in m, |·| rounded to whole mm: one of them zero, or
+    ``along`` ("x" | "y") names the fault's axis and the other is a smaller offset across it
+    (the data set's across-axis offset, which no class names)."""
+    if along not in (None, "x", "y"):
+        raise ValueError(f"along must be 'x', 'y' or None, got {along!r}")
+    if along is not None:
+        dx, dy = (dx, 0.0) if along == "x" else (0.0, dy)
     mx, my = round(dx * 1e3), round(dy * 1e3)
     if mx and my:
         raise ValueError(f"offset in both x and y ({dx}, {dy}) has no class in the hierarchy")
