@@ -108,3 +108,30 @@ def test_the_cell_stops_a_failed_skill_in_the_stop_hold():
         assert isinstance(prog, JointHold) and prog.params == STOP_HOLD
     finally:
         cell.stop()
+
+
+def _insert_after_idle(idle_s: float) -> dict:
+    """One insertion of A at −2 mm in x started after ``idle_s`` of sim time holding still."""
+    scene = SceneConfig.for_task("insertion_A").with_offset("peg_board", -0.002, 0.0)
+    cell = Cell(CellConfig(scene=scene, mode="fast", exception_recorder=start_cell_record))
+    cell.start()
+    try:
+        deadline = time.monotonic() + 60
+        while cell.snapshot().t < idle_s and time.monotonic() < deadline:
+            time.sleep(0.01)
+        spec = get_skill("insertion")
+        cell.submit(C.StartProgram(program=functools.partial(spec.make_program, {"a_rz": 0.5}), run_id=7))
+        return _run_to_end(cell)["exception"]
+    finally:
+        cell.stop()
+
+
+def test_a_runs_noise_does_not_depend_on_the_idle_time_before_it():
+    """The sensor noise restarts with each program (SensorModel.restart), so the same run after
+    0 s and after ≈ 4 s of idling ends alike. Measured 2026-12-24 (−2 mm, idle 0 vs 6 s): the
+    stop's TCP 4 µm and its wrench 0.2 N apart; before the restart, 0.66 mm and 0.93 N (the F/T
+    bias walk and the stream's position both followed the idle ticks)."""
+    a, b = _insert_after_idle(0.0), _insert_after_idle(4.0)
+    assert a["reason"] == b["reason"]
+    assert np.linalg.norm(np.subtract(a["p_tcp_base"], b["p_tcp_base"])) < 5e-5
+    assert np.abs(np.subtract(a["wrench_base"], b["wrench_base"])[:3]).max() < 0.5

@@ -194,3 +194,20 @@ def test_segmentation_is_deterministic_in_its_generator():
     c = segment_labels(lab, SensorConfig(), np.random.default_rng([4, 2, 1]))
     np.testing.assert_array_equal(a, b)
     assert np.any(a != c)
+
+
+def test_restart_makes_the_noise_independent_of_the_ticks_before():
+    """SensorModel.restart(i): the same stream and bias after any number of earlier ticks."""
+    cfg = SensorConfig().with_seed(11)
+    q, dq, ft = np.zeros(7), np.zeros(7), np.zeros(13)
+    outs = []
+    for idle in (0, 1234):
+        m = SensorModel(cfg, 0.001)
+        for _ in range(idle):
+            m.sense(q, dq, ft)
+        m.restart(2)
+        outs.append(np.array([m.sense(q, dq, ft) for _ in range(3000)]))
+    np.testing.assert_array_equal(outs[0], outs[1])
+    m = SensorModel(cfg, 0.001)
+    m.restart(3)  # another run's place: other noise
+    assert not np.allclose(np.array([m.sense(q, dq, ft) for _ in range(3000)]), outs[0])

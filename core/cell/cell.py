@@ -100,6 +100,7 @@ class Cell:
         self._run_id: str | None = None
         self._run_t0 = 0.0
         self._generation = 0  # scenes swapped in so far (each Reset is one)
+        self._starts = 0  # programs started in this scene: each restarts the sensor noise (SensorModel.restart)
         self._late_ticks = 0
         self._ticks = 0
         self._snapshot: Snapshot = self._make_snapshot(0.0)
@@ -327,6 +328,9 @@ class Cell:
             if isinstance(cmd, C.StartProgram):
                 if self._run_id is not None:
                     self._finish("aborted", {"outcome": "aborted", "reason": "replaced by a new program"})
+                if sim.sensors is not None:  # the run's noise independent of the idle ticks before it
+                    sim.sensors.restart(self._starts)
+                self._starts += 1
                 sim.set_program(cmd.program)
                 self._run_id = cmd.run_id
                 self._run_t0 = sim.t
@@ -360,6 +364,7 @@ class Cell:
                 self._sim = cmd.prepared
                 self._sim.telemetry.clear()
                 self._generation += 1
+                self._starts = 0
                 self._next_pub = 0.0  # publish the new scene at once
             elif isinstance(cmd, C.Push):
                 sim.push(cmd.body, cmd.wrench, cmd.duration)

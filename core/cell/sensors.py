@@ -209,6 +209,7 @@ class SensorModel:
                                       [c.ft_torque_noise] * 3, [c.tau_noise] * 7))
         self._walk = np.array([c.ft_force_walk] * 3 + [c.ft_torque_walk] * 3) * math.sqrt(dt)
         self._bias = self._rng.normal(size=6) * np.array([c.ft_force_bias] * 3 + [c.ft_torque_bias] * 3)
+        self._bias0 = self._bias.copy()  # the initial offset, which restart returns to
         self._exact = c.is_ideal  # every draw would be scaled by 0: none is drawn
         step = c.q_resolution
         self.state = np.zeros(_HELD + 13)
@@ -233,6 +234,19 @@ class SensorModel:
             # numbers stays the one earlier runs drew
             self.noise = noise
         self.state[_ROW] = 0
+
+    def restart(self, index: int) -> None:
+        """Draw the tick noise from here on from its own stream, (seed, ``index``), with the F/T
+        bias back at its initial offset (the drift since the scene was built is dropped, as a
+        tare before a skill would): the live cell calls it when its ``index``-th program since
+        the last reset starts, so a run's noise does not depend on how many idle ticks the wall
+        clock let pass before it (a loaded machine's REST round trips), only on the scene, the
+        seed and the run's place in the sequence."""
+        if self._exact:
+            return
+        self._rng = np.random.default_rng([self.cfg.seed, 3, int(index)])
+        self._bias = self._bias0.copy()
+        self.refill()
 
     @property
     def ft_bias(self) -> np.ndarray:
