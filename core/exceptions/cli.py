@@ -92,6 +92,9 @@ def register(sub) -> None:
     d.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     d.add_argument("--novel", type=int, default=None, help="peg-in-hole entries of kinds not trained on (default 12)")
     d.add_argument("--limit", type=int, default=None, help="only the first N cases (quick look)")
+    d.add_argument("--protocol", choices=["cell", "paper"], default="cell",
+                   help="peg-in-hole: cell (default) moves offset entries across their axis too and grasps "
+                        "the peg off centre; paper: A.4 §3.2 as written (on the axis only, centred grasp)")
     d.set_defaults(func=_dataset)
 
     e = sub.add_parser("exceptions", help="train or apply the exception-context classifier")

@@ -104,9 +104,16 @@ class Case:
     axis: str = ""  # an offset entry's fault axis ("x" | "y"), the one its labels name
 
 
-def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
+PROTOCOLS = ("cell", "paper")
+
+
+def plan(obj: str = "A", seed: int = 0, novel: int = 12, protocol: str = "cell") -> list[Case]:
     """The 180 cases of A.4 §3.2 and ``novel`` cases of unseen kinds, in a fixed order (``obj``
-    ``ring``: the ring's cases, :func:`plan_ring`)."""
+    ``ring``: the ring's cases, :func:`plan_ring`). ``protocol`` "cell": offset entries moved
+    across their axis and grasped off centre (module docstring, version 4); "paper": on their
+    axis only, grasped at the centre (A.4 §3.2 as written; the same seeds)."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
     if obj == RING:
         return plan_ring(seed)
     ss = np.random.SeedSequence(seed)
@@ -120,6 +127,8 @@ def plan(obj: str = "A", seed: int = 0, novel: int = 12) -> list[Case]:
                 d = mm * 1e-3
                 across = float(rng_off.uniform(-1.0, 1.0) * min(ACROSS_MAX_M, 0.5 * abs(d)))
                 g = (*(float(v) for v in rng_off.uniform(-GRASP_OFFSET_M, GRASP_OFFSET_M, 2)), 0.0, 0.0, 0.0)
+                if protocol == "paper":
+                    across, g = 0.0, (0.0,) * 5
                 cases.append(("offset", d if axis == "x" else across, d if axis == "y" else across, r, g, 0.0, axis))
     for r in range(SUCCESSES):
         cases.append(("success", 0.0, 0.0, r, (0,) * 5, 0.0, ""))
@@ -239,7 +248,7 @@ def _row(case: Case, rec: ExceptionRecord, lab: Labels, outcome: str, cpu: float
 
 
 def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 2, novel: int = 12,
-             limit: int | None = None, progress: bool = True) -> Path:
+             limit: int | None = None, progress: bool = True, protocol: str = "cell") -> Path:
     """Run every case (``limit``: only the first n, for tests) in ``workers`` processes and write
     ``out_dir/exceptions_<obj>.parquet``; returns its path."""
     import pyarrow as pa
@@ -250,7 +259,7 @@ def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 
         raise ValueError(f"--object must be one of A, B, C, D, got {obj!r}")
     if workers < 1:
         raise ValueError(f"--workers must be ≥ 1, got {workers}")
-    cases = plan(obj, seed, novel)
+    cases = plan(obj, seed, novel, protocol)
     if limit is not None:
         if limit < 1:
             raise ValueError(f"--limit must be ≥ 1, got {limit}")
@@ -281,7 +290,8 @@ def generate(out_dir: str | Path, obj: str = "A", seed: int = 0, workers: int = 
                                            "across_max_m": ACROSS_MAX_M, "grasp_offset_m": GRASP_OFFSET_M,
                                            "sensors": "core.cell.sensors.SensorConfig(), seeded per attempt"}),
             "reconcell.skill_params": json.dumps(RING_SKILL_PARAMS if obj == RING else SKILL_PARAMS),
-            "reconcell.task": RING if obj == RING else f"insertion_{obj}"}
+            "reconcell.task": RING if obj == RING else f"insertion_{obj}",
+            "reconcell.protocol": "ring" if obj == RING else protocol}
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -402,6 +412,7 @@ def main(args) -> int:
     for o in objs:
         t0 = time.perf_counter()
         path = generate(args.out, o, seed=args.seed, workers=args.workers,
-                        novel=12 if args.novel is None else args.novel, limit=args.limit)
+                        novel=12 if args.novel is None else args.novel, limit=args.limit,
+                        protocol=getattr(args, "protocol", "cell"))
         print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
     return 0
