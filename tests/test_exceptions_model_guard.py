@@ -15,6 +15,7 @@ from core.exceptions.context import ModelFileError, PCTEnsemble
 from core.exceptions.dataset import Case, plan, simulate_case
 from core.exceptions.frame import CELL_D435I, PART_ID
 from core.exceptions.labels import signed_mm
+from server.loop_experiments import hard_faults
 
 #: A.4 Table 3 (peg-in-hole), levels 1 / 2 / 3: both modalities 0.98 / 1.0 / 0.68 — level 2 is
 #: held at 0.98, the issue's figure, as one miss in 120 is within the paper's rounding —; F/T only
@@ -23,6 +24,11 @@ PAPER_BOTH = (0.98, 0.98, 0.68)
 PAPER_FT = (0.92, 0.95, 0.61)
 #: fresh cases: (board dx, dy m, seed); seeds checked not to be the data set's
 FRESH = [(-0.006, 0.0, 9_000_001), (0.0, 0.004, 9_000_002), (0.008, 0.0, 9_000_003)]
+#: faults of the hard campaign (server/loop_experiments.py hard_faults(50, bias=True)) that the
+#: model trained on the paper's protocol named ``y / y+ / y+1`` (2026-12-24: 12 of the 50; on all
+#: 50, simulated offline at seeds 7_000_000 + i, level 2 right 37/50 with that model, 50/50 with
+#: the cell protocol's)
+CAMPAIGN_FAULTS = (6, 8, 13, 18)
 
 
 @pytest.fixture(scope="module")
@@ -30,30 +36,34 @@ def model():
     return PCTEnsemble.load(DEFAULT_MODEL, camera=CELL_D435I.name, task="insertion_A")
 
 
-def test_shipped_models_recorded_cross_validation_is_at_least_the_papers_both_modalities(model):
+def test_shipped_model_is_at_least_the_paper_on_the_papers_protocol_both_modalities(model):
+    """Trained on the cell protocol (across-axis and grasp offsets, core/exceptions/dataset.py),
+    scored on a held-out data set of A.4 §3.2 as written (``--protocol paper``, another seed)."""
     meta = model.meta
     assert meta["camera"] == CELL_D435I.name and meta["task"] == "insertion_A" and meta["n_train"] == 180
-    both = meta["score_cv10"]
+    assert meta["protocol"] == "cell" and meta["test_protocol"] == "paper"
+    # an offset run that succeeded raised no exception: left out of the test (3 of seed 1's, y−1)
+    assert meta["n_test"] + meta["n_test_left_out"] == 180 and meta["n_test_left_out"] <= 6
+    assert meta["test_seed"] != "0" and meta["test_dataset_sha256"] != meta["dataset_sha256"]
+    both = meta["score_test"]
     for lev, want in zip(("level1", "level2", "level3"), PAPER_BOTH):
         assert both[lev] >= want, (lev, both)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 not reached for F/T only: the shipped model's 10-fold CV is "
-                   "0.972 / 0.967 / 0.25 against the paper's 0.92 / 0.95 / 0.61 (both modalities 0.994 / 0.992 "
-                   "/ 0.900 pass above) — level 3 from F/T needs a probing motion in the skill and a new data set "
-                   "(reports/exception-context.md, r(α)); strict: a model that reaches it turns this into a "
-                   "failure until the mark is removed")
-def test_shipped_models_recorded_cross_validation_is_at_least_the_papers_ft_only(model):
-    ft = model.meta["score_cv10_ft"]
+@pytest.mark.xfail(strict=True, reason="issue 19 not reached for F/T only: level 3 from F/T needs a probing "
+                   "motion in the skill and a new data set (reports/exception-context.md, r(α)); strict: a "
+                   "model that reaches it turns this into a failure until the mark is removed")
+def test_shipped_model_is_at_least_the_paper_on_the_papers_protocol_ft_only(model):
+    ft = model.meta["score_test_ft"]
     for lev, want in zip(("level1", "level2", "level3"), PAPER_FT):
         assert ft[lev] >= want, (lev, ft)
 
 
 def test_shipped_models_recorded_cross_validation_has_not_regressed(model):
-    """Below the paper (the test above), but not below what the cell camera's model reached when
-    it shipped: levels 1 and 2 ≥ 0.95, level 3 within ±1 mm ≥ 0.9 (both modalities)."""
+    """On its own (cell) protocol, 10-fold: not below what it reached when it shipped (2026-12-24:
+    0.972 / 0.950 / 0.775, within ±1 mm 0.942), less one entry of slack at levels 1 and 2."""
     both = model.meta["score_cv10"]
-    assert both["level1"] >= 0.95 and both["level2"] >= 0.95 and both["level3_within_1mm"] >= 0.9, both
+    assert both["level1"] >= 0.96 and both["level2"] >= 0.94 and both["level3_within_1mm"] >= 0.9, both
     assert model.meta["dataset_sha256"] and model.fallback is not None
 
 
@@ -93,6 +103,30 @@ def test_fresh_exceptions_get_their_level_3_label(model, fresh):
         # level 3 to the millimetre, one class either side accepted (the issue's x-5 … x-7 for −6)
         assert abs(signed_mm(c.levels[2])[1] - signed_mm(lab.l3)[1]) <= 1, (lab.path(), c.path)
         assert not c.notes
+
+
+def test_campaign_faults_off_their_axis_and_off_centre_get_their_level_2_label(model):
+    """The hard campaign's faults (board ±1 mm across the axis, the peg 1.5 ± 0.3 mm off centre in
+    the gripper) that the paper-protocol model named ``y / y+ / y+1``, simulated as the data set
+    does, at seeds none of its entries used."""
+    used = {c.seed for c in plan("A", 0)}
+    faults = hard_faults(50, bias=True)
+    seen = 0
+    for i in CAMPAIGN_FAULTS:
+        f = faults[i]
+        axis = "x" if abs(f["dx"]) > abs(f["dy"]) else "y"
+        main = f["dx"] if axis == "x" else f["dy"]
+        seed = 7_000_000 + i
+        assert seed not in used
+        case = Case(i, "A", "offset", f["dx"], f["dy"], 0, seed, (f["grasp_dx"], f["grasp_dy"], 0.0, 0.0, 0.0), axis=axis)
+        rec, lab, outcome, _ = simulate_case(case, seed)
+        c = model.classify(rec)
+        assert outcome == "failed" and c.levels[:2] == (axis, axis + ("+" if main > 0 else "-")), (i, f, c.path)
+        if c.notes:  # a part the segmentation missed (2 %, core/cell/sensors.py): F/T's magnitude, coarse
+            continue
+        seen += 1
+        assert abs(c.magnitude_m - main) < 1.5e-3, (i, f, c.magnitude_m)
+    assert seen >= 3  # fault 8's frame lost a part at this seed (2026-12-24): classified on F/T, x− right
 
 
 def test_a_part_out_of_view_leaves_the_ft_path_classifying_and_says_so(model, fresh):

@@ -24,9 +24,11 @@ def _dataset(args) -> int:
     return main(args)
 
 
-def train(data: str | Path, out: str | Path, seed: int = 0) -> dict:
+def train(data: str | Path, out: str | Path, seed: int = 0, test_data: str | Path | None = None) -> dict:
     """Train the PCT ensemble on a data set's entries (A.4's 180 for peg-in-hole, the ring's; novel
-    kinds left out) for its task (core/exceptions/tasks.py), save it."""
+    kinds left out) for its task (core/exceptions/tasks.py), save it. ``test_data``: another data
+    set of the same task (e.g. ``--protocol paper`` at another seed), classified by the trained
+    model and its accuracy recorded as ``score_test`` (a held-out test, not cross-validation)."""
     # scikit-learn, pyarrow, the simulator: 16 s at import (see DEFAULT_MODEL), `train` only
     from core.exceptions.context import PCTEnsemble, label_matrix
     from core.exceptions.dataset import load_dataset
@@ -55,12 +57,29 @@ def train(data: str | Path, out: str | Path, seed: int = 0) -> dict:
                                                         task=ct)[0], ds.labels),
                   score_cv10_vision=accuracy(cross_validate(ds.records, ds.labels, "vision", folds=10,
                                                             seed=seed, task=ct)[0], ds.labels))
+    if test_data is not None:
+        te_all = load_dataset(test_data).train_set()
+        # only what the cell would classify: an offset entry whose run succeeded after its 3
+        # attempts (a −1 mm board the wiggle found) raised no exception; counted apart
+        keep = [(o == "succeeded") == (k == "success") for k, o in zip(te_all.kind, te_all.outcome)]
+        te = te_all.select(keep)
+        if te.task != ds.task:
+            raise ValueError(f"--test-data {test_data}: task {te.task!r}, the model's is {ds.task!r}")
+        if te.sha256 == ds.sha256:
+            raise ValueError(f"--test-data {test_data} is the training data set itself")
+        from core.exceptions.evaluate import predict  # scikit-learn: as above
+        m.meta.update(score_test=accuracy(predict(m, te.records), te.labels),
+                      score_test_ft=accuracy(predict(m.fallback, te.records), te.labels), test_dataset_sha256=te.sha256,
+                      test_protocol=te.meta.get("reconcell.protocol", ""), test_seed=te.meta.get("reconcell.seed"),
+                      n_test=len(te), n_test_left_out=len(te_all) - len(te),
+                      test_left_out=[lab.path() for lab, k in zip(te_all.labels, keep) if not k])
+    m.meta.update(protocol=ds.meta.get("reconcell.protocol", ""))
     path = m.save(out)
     return {"model": str(path), "bytes": path.stat().st_size, **m.meta}
 
 
 def _train(args) -> int:
-    print(json.dumps(train(args.data, args.out, args.seed)))
+    print(json.dumps(train(args.data, args.out, args.seed, args.test_data)))
     return 0
 
 
@@ -103,6 +122,8 @@ def register(sub) -> None:
     t.add_argument("--data", required=True, help="data set directory or .parquet file")
     t.add_argument("--out", default=str(DEFAULT_MODEL), help=f"model file (default {DEFAULT_MODEL})")
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--test-data", default=None,
+                   help="a held-out data set of the same task to score the trained model on (recorded as score_test)")
     t.set_defaults(func=_train)
     c = es.add_parser("classify", help="classify a data set's records with a saved model (JSON lines)")
     c.add_argument("--data", required=True)

@@ -36,6 +36,15 @@ SEED = 0
 PAPER = {"both": (0.98, 1.0, 0.68), "ft": (0.92, 0.95, 0.61), "vision": (0.98, 1.0, 0.68)}
 ROOT = Path(__file__).resolve().parents[2]
 DATA_DIR = Path(os.environ.get("RECONCELL_EXCEPTION_DATA", ROOT / "data" / "exceptions"))
+PAPER_DIR = DATA_DIR / "paper"  # object A on the paper's protocol, another seed (the shipped model's test set)
+PAPER_KEY = "A-paper"
+PROTOCOL_TEXT = {
+    "cell": "The cell's protocol (core/exceptions/dataset.py, version 4), which the shipped model is trained on: "
+            "each offset entry also moved across its axis by U(−1, 1) mm (at most half the offset) and the peg held "
+            "U(−2, 2) mm off the gripper's centre per axis. Harder than the paper's: its figures are not the "
+            "paper's protocol; the paper's column is beside them for scale only.",
+    "paper": "A.4 §3.2 as written: offsets on one axis, the peg grasped at the centre (15 µm jitter) — the protocol "
+             "the paper's figures are of."}
 
 
 def _rel(p: Path) -> str:
@@ -122,8 +131,14 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
     t0 = time.perf_counter()
     res: dict = {"objects": {}}
     md = [f"# {name}: exception context from F/T and vision (A.4 §4.2), in simulation", ""]
-    for obj in ("A", "D"):
-        ds = _data(obj, workers, required=(obj == "A"))
+    for key in ("A", "D", PAPER_KEY):
+        obj = key.split("-")[0]
+        ds = _data(obj, workers, required=(key == "A")) if key != PAPER_KEY else \
+            (load_dataset(PAPER_DIR) if (PAPER_DIR / "exceptions_A.parquet").exists() else None)
+        if ds is None and key == PAPER_KEY:
+            md += [f"Object A on the paper's protocol: no data set in {_rel(PAPER_DIR)} (run `reconcell dataset "
+                   f"exceptions --protocol paper --seed 1 --out {_rel(PAPER_DIR)}`).", ""]
+            continue
         if ds is None:
             md += [f"Object {obj}: no data set in {_rel(DATA_DIR)} (run `reconcell dataset exceptions --object {obj} "
                    f"--out {_rel(DATA_DIR)}`).", ""]
@@ -132,8 +147,11 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
         outcomes = {o: tr.outcome.count(o) for o in sorted(set(tr.outcome))}
         odd = [f"{lab.path() or lab.l1} {o} ({rec.reason})" for lab, o, rec in zip(tr.labels, tr.outcome, tr.records)
                if (o == "succeeded") != (lab.l1 == "no_error")]
-        r = {"n": len(tr), "outcomes": outcomes, "outcome_contradicts_label": odd, "sets": {}}
-        md += [f"## Object {obj}: {len(tr)} entries (outcomes {outcomes})", "",
+        r = {"n": len(tr), "outcomes": outcomes, "outcome_contradicts_label": odd, "sets": {},
+             "protocol": ds.meta.get("reconcell.protocol", "paper"), "seed": ds.meta.get("reconcell.seed")}
+        proto = ds.meta.get("reconcell.protocol", "paper")
+        md += [f"## Object {obj}, {proto} protocol (seed {ds.meta.get('reconcell.seed')}): {len(tr)} entries "
+               f"(outcomes {outcomes})", "", PROTOCOL_TEXT[proto], "",
                f"Entries whose outcome contradicts their label after up to 3 attempts (kept, labelled by the "
                f"injected offset): {', '.join(odd) if odd else 'none'}.", "",
                "| features | level 1 | level 2 | level 3 | level 3 x | level 3 y | level 3 within ±1 mm | level 3 by argmax | "
@@ -153,14 +171,14 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
             rm = magnitude_rmse(preds, tr.labels)
             novel_rate = float(np.mean([p.novel for p in preds]))
             r["sets"][fs] = {"accuracy": acc, "magnitude": rm, "cv_wall_s": wall, "novel_rate_in_distribution": novel_rate}
-            pap = PAPER.get(fs) if obj == "A" else None
+            pap = PAPER.get(fs) if obj == "A" else None  # the paper's figures are of its protocol
             md.append(f"| {fs} | {acc['level1']:.3f} | {acc['level2']:.3f} | {acc['level3']:.3f} | "
                       f"{acc['level3_x']:.3f} | {acc['level3_y']:.3f} | {acc['level3_within_1mm']:.3f} | "
                       f"{acc['level3_argmax']:.3f} | "
                       f"{rm['rmse_x_mm']:.2f} / {rm['rmse_y_mm']:.2f} | {wall:.1f} | "
                       f"{'/'.join(f'{v:.2f}' for v in pap) if pap else '—'} |")
             if fs == "both":
-                fig = out_dir / f"{name}-{obj}.png"
+                fig = out_dir / f"{name}-{key}.png"
                 _fig_confusion(preds, tr.labels, fig, f"object {obj}: out-of-fold predictions, both modalities")
                 r["figure"] = fig.name
         if obj == "A" and true_masks is not None:
@@ -192,9 +210,9 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
                "(core/exceptions/context.py `MagnitudeRegression`: per feature a quadratic map to the magnitude "
                "fitted on that class's training examples, the 5 of least leave-one-out σ averaged with weights 1/σ²); "
                "\"by argmax\" is the ensemble's most probable magnitude class, the 0-1 loss's choice, beside it.",
-               "", f"![confusion matrices, object {obj}]({name}-{obj}.png)", ""]
+               "", f"![confusion matrices, object {obj}, {proto} protocol]({name}-{key}.png)", ""]
         md += _provenance(name, ds, workers) + [""]
-        res["objects"][obj] = r
+        res["objects"][key] = r
     res["wall_time_s"] = time.perf_counter() - t0
     md += [NOTES, "", describe_sensing(per_trial=True).replace("per trial from the experiment's seed and the trial's index, "
                                                               "`sensor_seed` in each trial's record", "per attempt"),

@@ -108,13 +108,19 @@ def _energy(d: dict) -> tuple[str, str]:
     return "; ".join(parts), "no numbers (Alg. 1 only)"
 
 
+def _obj_name(d: dict, o: str) -> str:
+    """An exception-context object's row name with its protocol (the cell's or the paper's)."""
+    p = d["objects"][o].get("protocol")
+    return f"{o.split('-')[0]} ({p} protocol)" if p else o
+
+
 def _context(d: dict) -> tuple[str, str]:
     def acc(o, k):
         a = d["objects"][o]["sets"][k]["accuracy"]
         return " / ".join(f"{a[f'level{i}']:.2f}" for i in (1, 2, 3))
     objs = list(d["objects"])
-    rest = "; ".join(f"{o}, both: {acc(o, 'both')}" for o in objs[1:])
-    return (f"{objs[0]}, both: {acc(objs[0], 'both')}; F/T only: {acc(objs[0], 'ft')}; vision only: "
+    rest = "; ".join(f"{_obj_name(d, o)}, both: {acc(o, 'both')}" for o in objs[1:])
+    return (f"{_obj_name(d, objs[0])}, both: {acc(objs[0], 'both')}; F/T only: {acc(objs[0], 'ft')}; vision only: "
             f"{acc(objs[0], 'vision')}" + (f"; {rest}" if rest else ""),
             "both 0.98 / 1.0 / 0.68; F/T only 0.92 / 0.95 / 0.61")
 
@@ -222,7 +228,7 @@ def _energy_short(d: dict) -> tuple[str, str]:
 
 
 def _context_short(d: dict) -> tuple[str, str]:
-    return ("; ".join(f"{o}: " + " / ".join(f"{v['sets']['both']['accuracy'][f'level{i}']:.2f}" for i in (1, 2, 3))
+    return ("; ".join(f"{_obj_name(d, o)}: " + " / ".join(f"{v['sets']['both']['accuracy'][f'level{i}']:.2f}" for i in (1, 2, 3))
                       for o, v in d["objects"].items()), "0.98 / 1.0 / 0.68")
 
 
