@@ -73,7 +73,10 @@ MINOR_MAX = 0.001  # m, the hard campaign's board offset along the other axis (p
 #: x−6 right and novel, x+3, x+8.7, x−3, x−9 as 'y / y+ / y+1', novel. Other sizes measured:
 #: 1.0 mm along x changed no label; along the gripper's y, 1.5 mm toward the hole's −y side left
 #: x+6 right while 1.5 mm the other way made it x−1, and 1.2 mm with the board ±1 mm across made
-#: x+6.73 x−1 and x+8.72 y+1 (the data set's offsets lie along one axis; issue 19).
+#: x+6.73 x−1 and x+8.72 y+1 (that model's data set had offsets along one axis only). The model
+#: trained on the cell protocol since (core/exceptions/dataset.py, version 4: ≤ 1 mm across, the
+#: peg ≤ 2 mm off centre) names all 50 of this campaign's faults right at level 2 when simulated
+#: offline (37/50 before; tests/test_exceptions_model_guard.py).
 GRASP_BIAS = (0.0015, 0.0)
 HTTP_TIMEOUT = 60.0  # s: a loaded 2-core machine answers a 10 s telemetry read slowly
 
