@@ -519,8 +519,10 @@ def _campaign_md(out: dict) -> str:
             f"along the other axis; the part offset in the gripper "
             + (f"by a systematic ({bias[0] * 1e3:+.1f}, {bias[1] * 1e3:+.1f}) mm in tool x, y (the batch's pegs from a "
                f"magazine off its taught place: base x here, across the fault's axis for y faults, along it for x "
-               f"faults; the context model never saw it, a person corrects it unknowingly; its size is bounded by what "
-               f"the model still labels: server/loop_experiments.py GRASP_BIAS) " if bias and any(bias) else "")
+               f"faults; the context model labels the board's offset, not where the peg must go — since the cell "
+               f"protocol's data set (grasps ≤ 2 mm off centre) it does so despite the grasp —, and a person guiding "
+               f"the peg corrects the difference unknowingly: server/loop_experiments.py GRASP_BIAS) "
+               if bias and any(bias) else "")
             + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; object A. "
             f"Not injected: fixture yaw (the fault API moves fixtures in x and y only); objects other than A (the "
             f"shipped context model covers A only)." if out.get("hard") else
