@@ -111,7 +111,7 @@ def _energy(d: dict) -> tuple[str, str]:
 def _obj_name(d: dict, o: str) -> str:
     """An exception-context object's row name with its protocol (the cell's or the paper's)."""
     p = d["objects"][o].get("protocol")
-    return f"{o.split('-')[0]} ({p} protocol)" if p else o
+    return f"{o.split('-')[0]} ({p}'s protocol)" if p == "paper" else f"{o.split('-')[0]} ({p})" if p else o
 
 
 def _context(d: dict) -> tuple[str, str]:
@@ -228,8 +228,11 @@ def _energy_short(d: dict) -> tuple[str, str]:
 
 
 def _context_short(d: dict) -> tuple[str, str]:
-    return ("; ".join(f"{_obj_name(d, o)}: " + " / ".join(f"{v['sets']['both']['accuracy'][f'level{i}']:.2f}" for i in (1, 2, 3))
-                      for o, v in d["objects"].items()), "0.98 / 1.0 / 0.68")
+    """Object A, both modalities, on each protocol (the README's row; D and the rest in the report)."""
+    def acc(o):
+        return " / ".join(f"{d['objects'][o]['sets']['both']['accuracy'][f'level{i}']:.2f}" for i in (1, 2, 3))
+    parts = [f"{acc(o)} ({d['objects'][o].get('protocol', 'paper')} protocol)" for o in d["objects"] if o.startswith("A")]
+    return "A: " + ", ".join(parts), "0.98 / 1.0 / 0.68"
 
 
 def _generalisation_short(d: dict) -> tuple[str, str]:
