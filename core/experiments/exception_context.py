@@ -362,12 +362,9 @@ def _fig_ralpha(tr: Dataset, path: Path) -> dict:
     return out
 
 
-def run_generalisation(trials=None, workers: int = 2, out_dir: Path | None = None) -> dict:
-    name = "exception-generalisation"
-    out_dir = Path(out_dir)
-    t0 = time.perf_counter()
-    ds = _data("A", workers, required=True)
-    tr = _train_set(ds)
+def _held_out_five(tr: Dataset, protocol: str, seed: str | None = None) -> tuple[dict, list[str]]:
+    """Train without every ±5 mm case of ``tr``, classify those: direction and magnitude, and the
+    report's section (its heading names the protocol)."""
     five = np.array([lab.l3[1:] in ("+5", "-5") for lab in tr.labels])
     t1 = time.perf_counter()
     m = fit([r for r, f in zip(tr.records, five) if not f], [lab for lab, f in zip(tr.labels, five) if not f], "both", SEED)
@@ -382,9 +379,9 @@ def run_generalisation(trials=None, workers: int = 2, out_dir: Path | None = Non
     rm = magnitude_rmse(preds, held.labels)
     res = {"held_out": len(held), "direction_l1": float(np.mean([r["l1_ok"] for r in rows])),
            "direction_l2": float(np.mean([r["l2_ok"] for r in rows])), "magnitude": rm, "rows": rows,
-           "fit_wall_s": t_fit}
-    md = [f"# {name}: unseen magnitude and unseen kinds (A.4 §4.1), in simulation", "",
-          f"## All ±5 mm cases left out of training ({len(held)} entries), object A", "",
+           "fit_wall_s": t_fit, "protocol": protocol}
+    md = [f"## All ±5 mm cases left out of training ({len(held)} entries), object A, {protocol} protocol"
+          + (f" (seed {seed})" if seed is not None else ""), "", PROTOCOL_TEXT[protocol], "",
           f"Direction right: level 1 {res['direction_l1']:.2f}, level 2 {res['direction_l2']:.2f} "
           f"(paper: all). Magnitude RMSE from the continuous estimate: x {rm['rmse_x_mm']:.2f} mm, "
           f"y {rm['rmse_y_mm']:.2f} mm (paper: 1 mm and 1.91 mm, from the class); from the predicted "
@@ -394,6 +391,21 @@ def run_generalisation(trials=None, workers: int = 2, out_dir: Path | None = Non
         c = r["confidence"]
         md.append(f"| {r['truth']} | {r['predicted']} | {r['magnitude_mm']:.2f} | "
                   f"{c[0]:.2f} / {c[1]:.2f} / {c[2]:.2f} | {r['novel']} |")
+    return res, md + [""]
+
+
+def run_generalisation(trials=None, workers: int = 2, out_dir: Path | None = None) -> dict:
+    name = "exception-generalisation"
+    out_dir = Path(out_dir)
+    t0 = time.perf_counter()
+    ds = _data("A", workers, required=True)
+    tr = _train_set(ds)
+    res, md_five = _held_out_five(tr, ds.meta.get("reconcell.protocol", "paper"))
+    md = [f"# {name}: unseen magnitude and unseen kinds (A.4 §4.1), in simulation", ""] + md_five
+    if (PAPER_DIR / "exceptions_A.parquet").exists():
+        pds = load_dataset(PAPER_DIR)
+        res["paper_protocol"], md_paper = _held_out_five(_train_set(pds), "paper", pds.meta.get("reconcell.seed"))
+        md += md_paper
     # novelty: train on all 180, classify the kinds not trained on
     m_all = fit(tr.records, tr.labels, "both", SEED)
     nov = ds.select([k not in ("offset", "success") for k in ds.kind])

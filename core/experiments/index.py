@@ -149,7 +149,10 @@ def _generalisation(d: dict) -> tuple[str, str]:
     m = d["magnitude"]
     return (f"direction right {100 * d['direction_l2']:.0f} % of {d['held_out']} held-out ±5 mm cases; magnitude "
             f"RMSE x {m['rmse_x_mm']:.2f} mm, y {m['rmse_y_mm']:.2f} mm; unseen kinds flagged novel "
-            f"{100 * d['novel_fraction']:.0f} % (false alarms {100 * d['false_novel_fraction_in_distribution']:.0f} %)",
+            f"{100 * d['novel_fraction']:.0f} % (false alarms {100 * d['false_novel_fraction_in_distribution']:.0f} %)"
+            + (f"; on the paper's protocol direction right {100 * d['paper_protocol']['direction_l2']:.0f} %, RMSE x "
+               f"{d['paper_protocol']['magnitude']['rmse_x_mm']:.2f} mm, y {d['paper_protocol']['magnitude']['rmse_y_mm']:.2f} mm"
+               if d.get("paper_protocol") else ""),
             "direction right for all; RMSE x 1 mm, y 1.91 mm")
 
 
