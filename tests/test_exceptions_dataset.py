@@ -88,3 +88,17 @@ def test_tool_faults_are_bounded_and_built_into_the_scene():
     assert md.geom("peg_bent").id >= 0
     mw = build_workcell(SceneConfig.for_task("insertion_A", tool_fault=ToolFault(part="wrong", wrong_object="B")))
     assert mw.geom_type[mw.geom("peg").id] == 5  # a cylinder (B) where a box (A) was expected
+
+
+def test_the_papers_protocol_is_the_cell_plan_on_its_axis_with_the_same_seeds():
+    cell, paper = plan("A", 0), plan("A", 0, protocol="paper")
+    assert [c.seed for c in cell] == [c.seed for c in paper]
+    for c, p in zip(cell, paper):
+        assert (c.kind, c.axis, c.repeat) == (p.kind, p.axis, p.repeat)
+        if p.kind == "offset":
+            assert (p.dx == 0.0) != (p.dy == 0.0) and p.grasp == (0.0,) * 5
+            assert (c.dx if c.axis == "x" else c.dy) == (p.dx if p.axis == "x" else p.dy)
+        else:
+            assert (p.dx, p.dy, p.grasp, p.bend) == (c.dx, c.dy, c.grasp, c.bend)
+    with pytest.raises(ValueError, match="--protocol must be one of cell, paper"):
+        plan("A", 0, protocol="robot")
