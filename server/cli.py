@@ -97,7 +97,7 @@ def _server_experiment(args) -> int:
     kw = {"profile": args.profile}
     if args.name == "exception-campaign":
         arms = tuple(a.strip() for a in (args.arms or ",".join(loop_experiments.ARMS)).split(",") if a.strip())
-        kw.update(arms=arms, hard=not args.simple, batch=args.batch)
+        kw.update(arms=arms, hard=not args.simple, batch=args.batch, seed=args.seed)
     getattr(loop_experiments, SERVER_EXPERIMENTS[args.name])(trials=args.trials, workers=args.workers, out_dir=out, **kw)
     write_index(out, readme=README if out == REPORTS_DIR else None)
     return 0
@@ -170,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--batch", action="store_true",
                    help="exception-campaign: the hard faults with every part held 1.5 mm off in the gripper "
                         "(server/loop_experiments.py GRASP_BIAS); report exception-campaign-batch")
+    e.add_argument("--seed", type=int, default=0,
+                   help="exception-campaign: the faults' seed (default 0); another seed's arms join the same "
+                        "report as a replicate")
     e.set_defaults(func=_experiment)
 
     exceptions_cli.register(sub)  # `reconcell dataset exceptions`, `reconcell exceptions …`

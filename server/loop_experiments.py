@@ -43,6 +43,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 from scipy.spatial.transform import Rotation
+from scipy.stats import binomtest
 
 from core.exceptions.cli import DEFAULT_MODEL
 from core.exceptions.strategy import class_axis, classifier_offset_base, propose
@@ -271,10 +272,12 @@ def campaign_name(batch: bool) -> str:
 
 def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[str, ...] = ARMS,
                  profile: str = "expert", hard: bool = True, last: int = 20, baseline_operator: bool = True,
-                 batch: bool = False) -> dict:
+                 batch: bool = False, seed: int = 0) -> dict:
     """Each arm on the same faults (module doc); the report collects the arms run so far (an arm
     run again replaces its earlier row), so arms may be run one at a time. ``batch``: the hard
-    faults with every part held GRASP_BIAS off in the gripper (report exception-campaign-batch)."""
+    faults with every part held GRASP_BIAS off in the gripper (report exception-campaign-batch).
+    ``seed``: the faults' seed; another seed's arms go into the same report as a replicate
+    (keys ``arm/profile/seedS``), for the paired test over all the seeds run."""
     n = trials or 50
     out_dir = Path(out_dir)
     bad = [a for a in arms if a not in ARMS]
@@ -284,7 +287,9 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
     if batch and not hard:
         raise ValueError("--batch draws the hard faults with the batch's grasp offset: it cannot go with --simple")
     name = campaign_name(batch)
-    faults = hard_faults(n, bias=batch) if hard else simple_faults(n)
+    if seed < 0:
+        raise ValueError(f"--seed must be ≥ 0, got {seed}")
+    faults = hard_faults(n, seed=seed, bias=batch) if hard else simple_faults(n, seed=seed)
     path = out_dir / f"{name}.json"
     prev = json.loads(path.read_text()) if path.exists() else {}
     same = prev.get("n") == n and prev.get("hard") == hard and "arms" in prev
@@ -293,11 +298,12 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
     same = same and prev.get("fault_model") == fault_model
     out = prev if same else {"n": n, "hard": hard, "seed": 0, "fault_model": fault_model, "name": name, "arms": {}}
     for arm in arms:
-        key = f"{arm}/{profile}"
+        key = f"{arm}/{profile}" + (f"/seed{seed}" if seed else "")
         learning = arm in LEARNING_ARMS
         res = _run_arm(arm, profile, faults, learning=learning, last=last, operator=learning or baseline_operator)
+        res["seed"] = seed
         out["arms"][key] = res
-        if arm == "full" and profile == "expert":  # the index's headline figures
+        if arm == "full" and profile == "expert" and not seed:  # the index's headline figures
             out.update({k: res[k] for k in ("no_exception", "n_last", "resolved_alone_last20", "resolved_alone_all")})
             out["faults"] = res["faults"]
             out["lwr_study"] = res.get("lwr_study")
@@ -539,8 +545,9 @@ def _campaign_md(out: dict) -> str:
              "| arm | operator | faults run | resolved alone, last 20 | resolved alone, overall | succeeded (with operator) | "
              "operator interventions | operator wall s | mean attempts per fault | wall s | load (start, end) | code |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for key, a in sorted(arms.items(), key=lambda kv: (ARMS.index(kv[1]["arm"]), kv[1]["profile"])):
-        lines.append(f"| {ARM_NAMES[a['arm']]} | {a['profile']} | {a['n_faults']} (from {a['first_fault']}) | "
+    for key, a in sorted(arms.items(), key=lambda kv: (kv[1].get("seed", 0), ARMS.index(kv[1]["arm"]), kv[1]["profile"])):
+        seed = f", seed {a['seed']}" if a.get("seed") else ""
+        lines.append(f"| {ARM_NAMES[a['arm']]} | {a['profile']} | {a['n_faults']} (from {a['first_fault']}{seed}) | "
                      f"**{_pct(a['resolved_alone_last20'])}** ({a['resolved_alone_last20_count']}/{a['n_last']}) | "
                      f"{_pct(a['resolved_alone_all'])} | {_pct(a['succeeded_all']) if a.get('operator', True) else '– (aborted at the hand-over)'} | "
                      f"{a['operator_interventions']} | "
@@ -551,7 +558,7 @@ def _campaign_md(out: dict) -> str:
         notes.append(f"- Not run: {out['not_run']}.")
     lines += [""] + notes if notes else []
     full = arms.get("full/expert")
-    base = [a for a in arms.values() if a["arm"] in ("retry", "search", "context") and a["profile"] == "expert"]
+    base = [a for k, a in arms.items() if a["arm"] in ("retry", "search", "context") and k.endswith("/expert")]
     if full and base:
         best = max(base, key=lambda a: a["resolved_alone_last20"])
         gap = 100 * (full["resolved_alone_last20"] - best["resolved_alone_last20"])
@@ -563,10 +570,12 @@ def _campaign_md(out: dict) -> str:
             lines += [f"On the baselines' own faults ({best['first_fault']}–{same[-1]['fault']}): full loop "
                       f"{sum(r['resolved_alone'] for r in same)}/{len(same)}, {ARM_NAMES[best['arm']]} "
                       f"{best['resolved_alone_last20_count']}/{best['n_last']}."]
+    lines += _paired_md(arms)
     for key in sorted(arms):
         a = arms[key]
         if a.get("lwr_study"):
-            lines += ["", f"### The knowledge base, {ARM_NAMES[a['arm']]}, {a['profile']}", "",
+            seed = f", seed {a['seed']}" if a.get("seed") else ""
+            lines += ["", f"### The knowledge base, {ARM_NAMES[a['arm']]}, {a['profile']}{seed}", "",
                       _operator_text(a["profile"]), "", _curve_text(a), "", _study_md(a["lwr_study"]), "",
                       "Corrections per class at the end: " + ", ".join(
                           f"{s['level2']} {s['n_corrections']} (uses {s['uses']}, succeeded {s['succeeded']})"
@@ -590,6 +599,45 @@ def _campaign_md(out: dict) -> str:
               f"context] [--profile expert|novice] {'--batch' if name.endswith('-batch') else '[--simple]'}` "
               "(each arm's wall time and load in its row)."]
     return "\n".join(lines) + "\n"
+
+
+def paired(arms: dict, baseline: str, profile: str = "expert") -> dict | None:
+    """The full loop against ``baseline`` on the same faults (the baseline's, which raised an
+    exception), pooled over every seed both ran: faults resolved alone by only one of them, and
+    the exact McNemar test (two-sided binomial on those discordant faults)."""
+    only_full = only_base = n = 0
+    seeds = []
+    for key, b in arms.items():
+        parts = key.split("/")
+        if parts[0] != baseline or parts[1] != profile:
+            continue
+        suffix = "/" + parts[2] if len(parts) > 2 else ""
+        full = arms.get(f"full/{profile}{suffix}")
+        if not full:
+            continue
+        fa = {r["fault"]: r["resolved_alone"] for r in full["faults"] if r["exceptions"] > 0}
+        for r in b["faults"]:
+            if r["exceptions"] > 0 and r["fault"] in fa:
+                n += 1
+                only_full += bool(fa[r["fault"]] and not r["resolved_alone"])
+                only_base += bool(r["resolved_alone"] and not fa[r["fault"]])
+        seeds.append(b.get("seed", 0))
+    if not n:
+        return None
+    k = only_full + only_base
+    p = float(binomtest(only_full, k, 0.5).pvalue) if k else 1.0
+    return {"n": n, "seeds": sorted(seeds), "only_full": only_full, "only_baseline": only_base, "mcnemar_p": p}
+
+
+def _paired_md(arms: dict) -> list[str]:
+    out = []
+    for b in ("context", "search", "retry"):
+        t = paired(arms, b)
+        if t:
+            out.append(f"- against {ARM_NAMES[b]}: {t['n']} paired faults (seeds {', '.join(map(str, t['seeds']))}); "
+                       f"resolved alone only by the full loop {t['only_full']}, only by the baseline "
+                       f"{t['only_baseline']}; exact McNemar p = {t['mcnemar_p']:.3g}")
+    return ["", "Paired on the same faults (the baselines' last 20 per seed, expert):", ""] + out if out else []
 
 
 def _curve(a: dict) -> list[tuple[int, float, float, int]]:

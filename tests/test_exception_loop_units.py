@@ -8,6 +8,7 @@ import pytest
 
 from core.cell.telemetry import TelemetryBuffer
 from server.db import ExceptionRow
+from server.loop_experiments import paired
 from server.operator import SimulatedOperator, min_jerk
 from server.services.episode import PathTracker
 from server.services.strategies import context_of
@@ -49,3 +50,19 @@ def test_operator_goal_from_the_ground_truth_less_the_shift_already_used():
     assert min_jerk(0.0) == 0.0 and min_jerk(1.0) == 1.0 and min_jerk(0.5) == pytest.approx(0.5)
     with pytest.raises(ValueError, match="profile must be one of expert, novice"):
         SimulatedOperator("http://127.0.0.1:1", profile="robot")
+
+
+def test_the_campaigns_paired_test_pools_the_seeds_on_the_baselines_faults():
+    """server.loop_experiments.paired: per seed the baseline's faults against the full loop's same
+    faults; discordant counts pooled; exact McNemar p (two-sided binomial)."""
+    def arm(alone: dict, seed: int = 0):
+        return {"seed": seed, "faults": [{"fault": k, "exceptions": 1, "resolved_alone": v} for k, v in alone.items()]}
+
+    full0 = arm({0: False, 1: True, 2: True, 3: True, 4: False})
+    full1 = arm({3: True, 4: True}, 1)
+    arms = {"full/expert": full0, "context/expert": arm({2: False, 3: True, 4: True}),
+            "full/expert/seed1": full1, "context/expert/seed1": arm({3: False, 4: False}, 1)}
+    t = paired(arms, "context")
+    assert (t["n"], t["only_full"], t["only_baseline"], t["seeds"]) == (5, 3, 1, [0, 1])
+    assert t["mcnemar_p"] == pytest.approx(0.625)  # 2 · P(X ≤ 1), X ~ Bin(4, ½)
+    assert paired(arms, "retry") is None
