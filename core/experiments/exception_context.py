@@ -2,10 +2,12 @@
 
 ``exception-context``: 10-fold cross-validated accuracy at levels 1/2/3 of the PCT ensemble
 (core/exceptions/context.py) on F/T-only, vision-only and both feature sets, confusion
-matrices of "both" as figures; for object A and, if its data set exists, object D.
+matrices of "both" as figures; for object A and, if their data sets exist, object D and object A
+on the paper's protocol (``data/exceptions/paper``: A.4 §3.2 as written, seed 1 — the set the
+shipped model, trained on the cell protocol, is also scored on).
 
 ``exception-generalisation``: train without any ±5 mm case, classify those (direction right at
-levels 1 and 2, RMSE of the continuous magnitude per axis); then train on all 180 entries and
+levels 1 and 2, RMSE of the continuous magnitude per axis; on each protocol present); then train on all 180 entries and
 classify the exceptions of kinds not trained on (grasp offset, deformed part): the fraction
 flagged novel, against the fraction of in-distribution out-of-fold predictions flagged novel.
 
