@@ -56,8 +56,8 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
-def _data(obj: str, workers: int, required: bool) -> Dataset | None:
-    p = DATA_DIR / f"exceptions_{obj}.parquet"
+def _data(obj: str, workers: int, required: bool, data_dir: Path = DATA_DIR) -> Dataset | None:
+    p = data_dir / f"exceptions_{obj}.parquet"
     if not p.exists():
         if not required:
             return None
@@ -133,25 +133,21 @@ def run_context(trials=None, workers: int = 2, out_dir: Path | None = None) -> d
     t0 = time.perf_counter()
     res: dict = {"objects": {}}
     md = [f"# {name}: exception context from F/T and vision (A.4 §4.2), in simulation", ""]
-    for key in ("A", "D", PAPER_KEY):
-        obj = key.split("-")[0]
-        ds = _data(obj, workers, required=(key == "A")) if key != PAPER_KEY else \
-            (load_dataset(PAPER_DIR) if (PAPER_DIR / "exceptions_A.parquet").exists() else None)
-        if ds is None and key == PAPER_KEY:
-            md += [f"Object A on the paper's protocol: no data set in {_rel(PAPER_DIR)} (run `reconcell dataset "
-                   f"exceptions --protocol paper --seed 1 --out {_rel(PAPER_DIR)}`).", ""]
-            continue
+    # (report key, object, directory, the options that make its data set)
+    for key, obj, data_dir, how in (("A", "A", DATA_DIR, "--object A"), ("D", "D", DATA_DIR, "--object D"),
+                                    (PAPER_KEY, "A", PAPER_DIR, "--protocol paper --seed 1")):
+        ds = _data(obj, workers, required=(key == "A"), data_dir=data_dir)
         if ds is None:
-            md += [f"Object {obj}: no data set in {_rel(DATA_DIR)} (run `reconcell dataset exceptions --object {obj} "
-                   f"--out {_rel(DATA_DIR)}`).", ""]
+            md += [f"Object {obj} ({how}): no data set in {_rel(data_dir)} (run `reconcell dataset exceptions {how} "
+                   f"--out {_rel(data_dir)}`).", ""]
             continue
         tr = _train_set(ds)
         outcomes = {o: tr.outcome.count(o) for o in sorted(set(tr.outcome))}
         odd = [f"{lab.path() or lab.l1} {o} ({rec.reason})" for lab, o, rec in zip(tr.labels, tr.outcome, tr.records)
                if (o == "succeeded") != (lab.l1 == "no_error")]
-        r = {"n": len(tr), "outcomes": outcomes, "outcome_contradicts_label": odd, "sets": {},
-             "protocol": ds.meta.get("reconcell.protocol", "paper"), "seed": ds.meta.get("reconcell.seed")}
         proto = ds.meta.get("reconcell.protocol", "paper")
+        r = {"n": len(tr), "outcomes": outcomes, "outcome_contradicts_label": odd, "sets": {},
+             "protocol": proto, "seed": ds.meta.get("reconcell.seed")}
         md += [f"## Object {obj}, {proto} protocol (seed {ds.meta.get('reconcell.seed')}): {len(tr)} entries "
                f"(outcomes {outcomes})", "", PROTOCOL_TEXT[proto], "",
                f"Entries whose outcome contradicts their label after up to 3 attempts (kept, labelled by the "
@@ -404,8 +400,7 @@ def run_generalisation(trials=None, workers: int = 2, out_dir: Path | None = Non
     tr = _train_set(ds)
     res, md_five = _held_out_five(tr, ds.meta.get("reconcell.protocol", "paper"))
     md = [f"# {name}: unseen magnitude and unseen kinds (A.4 §4.1), in simulation", ""] + md_five
-    if (PAPER_DIR / "exceptions_A.parquet").exists():
-        pds = load_dataset(PAPER_DIR)
+    if (pds := _data("A", workers, required=False, data_dir=PAPER_DIR)) is not None:
         res["paper_protocol"], md_paper = _held_out_five(_train_set(pds), "paper", pds.meta.get("reconcell.seed"))
         md += md_paper
     # novelty: train on all 180, classify the kinds not trained on
