@@ -31,7 +31,11 @@ def srv(tmp_path_factory):
 
 def _path_pixels(page) -> int:
     from PIL import Image
-    png = page.screenshot(clip=page.locator("#viewer").bounding_box(), timeout=90_000)
+    # the box is read each time (the inbox opening may move the view); software WebGL can hold
+    # the page's main thread for tens of seconds on a loaded 2-core machine (CI 2026-12-24: the
+    # default 30 s ran out), hence the timeouts of tests/test_browser.py
+    box = page.locator("#viewer").bounding_box(timeout=120_000)
+    png = page.screenshot(clip=box, timeout=90_000)
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=int)
     # PATH_RGB (0, 200, 255) is drawn tone-mapped, ≈ (105, 205, 225): cyan, red well below the rest
     assert PATH_RGB[0] < 50 < PATH_RGB[1] and PATH_RGB[2] > 200
