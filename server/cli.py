@@ -97,7 +97,8 @@ def _server_experiment(args) -> int:
     kw = {"profile": args.profile}
     if args.name == "exception-campaign":
         arms = tuple(a.strip() for a in (args.arms or ",".join(loop_experiments.ARMS)).split(",") if a.strip())
-        kw.update(arms=arms, hard=not args.simple, batch=args.batch, seed=args.seed)
+        objects = tuple(o.strip() for o in args.objects.split(",") if o.strip())
+        kw.update(arms=arms, hard=not args.simple, batch=args.batch, seed=args.seed, objects=objects)
     getattr(loop_experiments, SERVER_EXPERIMENTS[args.name])(trials=args.trials, workers=args.workers, out_dir=out, **kw)
     write_index(out, readme=README if out == REPORTS_DIR else None)
     return 0
@@ -173,6 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0,
                    help="exception-campaign: the faults' seed (default 0); another seed's arms join the same "
                         "report as a replicate")
+    e.add_argument("--objects", default="A", metavar="A,D",
+                   help="exception-campaign: the insertion objects each fault is drawn among (A, or A,D: the "
+                        "objects with a shipped context model); more than A writes exception-campaign[-batch]-AD")
     e.set_defaults(func=_experiment)
 
     exceptions_cli.register(sub)  # `reconcell dataset exceptions`, `reconcell exceptions …`

@@ -45,7 +45,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import binomtest
 
-from core.exceptions.cli import DEFAULT_MODEL
+from core.exceptions.cli import D_MODEL, DEFAULT_MODEL
 from core.exceptions.strategy import class_axis, classifier_offset_base, propose
 from core.experiments.report import git_commit
 from server.db import ExceptionRow
@@ -120,23 +120,29 @@ def simple_faults(n: int, seed: int = 0) -> list[dict]:
     return out
 
 
-def hard_faults(n: int, seed: int = 0, bias: bool = False) -> list[dict]:
+def hard_faults(n: int, seed: int = 0, bias: bool = False, objects: tuple[str, ...] = ("A",)) -> list[dict]:
     """Issue 20's campaign: the main axis 1–10 mm (continuous), either sign, the other axis
-    ±MINOR_MAX, the part offset in the gripper GRASP_BIAS (``bias``) ± GRASP_MAX per axis (m)."""
+    ±MINOR_MAX, the part offset in the gripper GRASP_BIAS (``bias``) ± GRASP_MAX per axis (m).
+    ``objects`` more than one: each fault's insertion object drawn among them, from a stream of
+    its own (the offsets are the same as with A alone)."""
     rng = np.random.default_rng(seed)
+    pick = np.random.default_rng([seed, 5]).choice(len(objects), size=n) if len(objects) > 1 else np.zeros(n, int)
     out = []
-    for _ in range(n):
+    for i in range(n):
         main = rng.uniform(0.001, 0.010) * (1 if rng.random() < 0.5 else -1)
         minor = rng.uniform(-MINOR_MAX, MINOR_MAX)
         dx, dy = (main, minor) if rng.random() < 0.5 else (minor, main)
         g = rng.uniform(-GRASP_MAX, GRASP_MAX, 2) + (np.asarray(GRASP_BIAS) if bias else 0.0)
         out.append({"dx": round(dx, 6), "dy": round(dy, 6), "grasp_dx": round(float(g[0]), 6), "grasp_dy": round(float(g[1]), 6)})
+        if len(objects) > 1:
+            out[-1]["object"] = objects[int(pick[i])]
     return out
 
 
 def _inject(c, f: dict) -> None:
     deadline = time.monotonic() + 300  # a cell still compiling its kernels on a loaded machine answers 409/503
-    while (r := c.post("/api/faults", json={"kind": "reset", "task": "insertion_A"})).status_code in (409, 503) \
+    task = f"insertion_{f.get('object', 'A')}"  # the object's peg and the board: the run's scene
+    while (r := c.post("/api/faults", json={"kind": "reset", "task": task})).status_code in (409, 503) \
             and time.monotonic() < deadline:
         time.sleep(1.0)
     assert r.status_code == 201, r.text
@@ -158,7 +164,8 @@ def _truth(f: dict, R_tcp: np.ndarray) -> np.ndarray:
 def one_fault(c, op, f: dict) -> dict:
     """Run insertion under fault ``f``; the operator answers every exception awaiting one."""
     _inject(c, f)
-    rid = c.post("/api/skills/insertion/runs", json={"params": {}}).json()["id"]
+    params = {"object": f["object"]} if f.get("object", "A") != "A" else {}
+    rid = c.post("/api/skills/insertion/runs", json={"params": params}).json()["id"]
     op_time, corrections, gave_up = 0.0, 0, False
     t0 = time.monotonic()
     while True:
@@ -219,9 +226,18 @@ def _R_tcp(c) -> np.ndarray:
     return Rotation.from_quat([x, y, z, w]).as_matrix()
 
 
-def _server(tmp: Path, name: str = "loop"):
+def _server(tmp: Path, name: str = "loop", objects: tuple[str, ...] = ("A",)):
+    """A live server without the 3D view; ``objects`` beyond A load their shipped context models
+    beside A's (server/services/exceptions.py picks an exception's by its object)."""
+    extra = []
+    for o in objects:
+        if o == "A":
+            continue
+        if o != "D" or not D_MODEL.exists():
+            raise ValueError(f"objects: no shipped exception-context model for {o!r}; the campaign covers A and D")
+        extra.append(str(D_MODEL))
     return LiveServer(Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp / f'{name}.db'}", cell_mode="fast",
-                               exception_model=_model()))
+                               exception_model=_model(), exception_models=tuple(extra)))
 
 
 # ---- exception-loop -------------------------------------------------------------------------------
@@ -265,19 +281,22 @@ def run_loop(trials: int | None, workers: int, out_dir: Path, profile: str = "ex
 
 
 # ---- exception-campaign ---------------------------------------------------------------------------
-def campaign_name(batch: bool) -> str:
-    """The report's name: ``exception-campaign``, or ``-batch`` with the batch's grasp offset."""
-    return "exception-campaign-batch" if batch else "exception-campaign"
+def campaign_name(batch: bool, objects: tuple[str, ...] = ("A",)) -> str:
+    """The report's name: ``exception-campaign``, ``-batch`` with the batch's grasp offset, and the
+    objects (``-AD``) when more than A."""
+    return ("exception-campaign-batch" if batch else "exception-campaign") + \
+        (f"-{''.join(objects)}" if tuple(objects) != ("A",) else "")
 
 
 def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[str, ...] = ARMS,
                  profile: str = "expert", hard: bool = True, last: int = 20, baseline_operator: bool = True,
-                 batch: bool = False, seed: int = 0) -> dict:
+                 batch: bool = False, seed: int = 0, objects: tuple[str, ...] = ("A",)) -> dict:
     """Each arm on the same faults (module doc); the report collects the arms run so far (an arm
     run again replaces its earlier row), so arms may be run one at a time. ``batch``: the hard
     faults with every part held GRASP_BIAS off in the gripper (report exception-campaign-batch).
     ``seed``: the faults' seed; another seed's arms go into the same report as a replicate
-    (keys ``arm/profile/seedS``), for the paired test over all the seeds run."""
+    (keys ``arm/profile/seedS``), for the paired test over all the seeds run. ``objects``: the
+    insertion objects the faults are drawn among (A, D; report ``…-AD``)."""
     n = trials or 50
     out_dir = Path(out_dir)
     bad = [a for a in arms if a not in ARMS]
@@ -286,21 +305,29 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
                          f"got {arms}, {profile!r}")
     if batch and not hard:
         raise ValueError("--batch draws the hard faults with the batch's grasp offset: it cannot go with --simple")
-    name = campaign_name(batch)
+    objects = tuple(objects)
+    if not objects or len(set(objects)) != len(objects) or not set(objects) <= {"A", "D"} or "A" not in objects:
+        raise ValueError(f"--objects must be A, or A with D (the objects with a shipped context model), "
+                         f"each once; got {','.join(objects) or 'none'}")
+    if len(objects) > 1 and not hard:
+        raise ValueError("--objects beyond A goes with the hard faults, not --simple")
+    name = campaign_name(batch, objects)
     if seed < 0:
         raise ValueError(f"--seed must be ≥ 0, got {seed}")
-    faults = hard_faults(n, seed=seed, bias=batch) if hard else simple_faults(n, seed=seed)
+    faults = hard_faults(n, seed=seed, bias=batch, objects=objects) if hard else simple_faults(n, seed=seed)
     path = out_dir / f"{name}.json"
     prev = json.loads(path.read_text()) if path.exists() else {}
     same = prev.get("n") == n and prev.get("hard") == hard and "arms" in prev
     fault_model = {"minor_max_m": MINOR_MAX, "grasp_max_m": GRASP_MAX,
-                   "grasp_bias_m": list(GRASP_BIAS) if batch else [0.0, 0.0]} if hard else None
+                   "grasp_bias_m": list(GRASP_BIAS) if batch else [0.0, 0.0],
+                   **({"objects": list(objects)} if len(objects) > 1 else {})} if hard else None
     same = same and prev.get("fault_model") == fault_model
     out = prev if same else {"n": n, "hard": hard, "seed": 0, "fault_model": fault_model, "name": name, "arms": {}}
     for arm in arms:
         key = f"{arm}/{profile}" + (f"/seed{seed}" if seed else "")
         learning = arm in LEARNING_ARMS
-        res = _run_arm(arm, profile, faults, learning=learning, last=last, operator=learning or baseline_operator)
+        res = _run_arm(arm, profile, faults, learning=learning, last=last, operator=learning or baseline_operator,
+                       objects=objects)
         res["seed"] = seed
         out["arms"][key] = res
         if arm == "full" and profile == "expert" and not seed:  # the index's headline figures
@@ -313,7 +340,7 @@ def run_campaign(trials: int | None, workers: int, out_dir: Path, arms: tuple[st
 
 
 def _run_arm(arm: str, profile: str, faults: list[dict], learning: bool, last: int = 20,
-             operator: bool = True) -> dict:
+             operator: bool = True, objects: tuple[str, ...] = ("A",)) -> dict:
     """One arm on ``faults`` (all of them if it learns, else the last ``last``). ``operator``
     False: an exception the arm hands over is not corrected — the run is aborted there and
     counted as an intervention without a time (for the arms that learn nothing, where the
@@ -324,7 +351,7 @@ def _run_arm(arm: str, profile: str, faults: list[dict], learning: bool, last: i
     rows = []
     t0 = time.monotonic()
     load0 = os.getloadavg()[0]
-    with _server(tmp, arm) as srv, httpx.Client(base_url=srv.url, timeout=HTTP_TIMEOUT) as c:
+    with _server(tmp, arm, objects) as srv, httpx.Client(base_url=srv.url, timeout=HTTP_TIMEOUT) as c:
         assert c.put("/api/strategies/policy", json={"policy": arm}).status_code == 200
         op = SimulatedOperator(srv.url, profile=profile, seed=1, http_timeout=HTTP_TIMEOUT)
         for k in range(first, len(faults)):

@@ -44,6 +44,9 @@ class Settings:
     #: the exception-context model file; None: the one the project ships
     #: (core/exceptions/cli.py DEFAULT_MODEL)
     exception_model: str | None = None
+    #: more exception-context model files beside it, each for the task it was trained on (an
+    #: insertion object, the ring): server/services/exceptions.py picks a record's by its task
+    exception_models: tuple[str, ...] = ()
     #: this cell's name in a shared knowledge base: a restart closes only its own interrupted
     #: recordings (core.exceptions.knowledge.KnowledgeBase.mark_incomplete_on_start)
     cell_name: str = "cell-0"

@@ -17,6 +17,12 @@ DEFAULT_MODEL = Path(__file__).resolve().parent / "data" / "context_A.joblib"
 #: the copper ring's shipped model (``reconcell exceptions train --data DATA/exceptions_ring.parquet
 #: --out`` this), trained on the ring's data set, seed 0
 RING_MODEL = Path(__file__).resolve().parent / "data" / "context_ring.joblib"
+#: object D's (the key) shipped model: ``reconcell exceptions train --data DATA/exceptions_D.parquet
+#: --out`` this, the cell protocol's data set of D, seed 0. The server loads it beside
+#: DEFAULT_MODEL and classifies D's exceptions with it (server/services/exceptions.py)
+D_MODEL = Path(__file__).resolve().parent / "data" / "context_D.joblib"
+#: the peg board's shipped models, by the insertion object they were trained on
+SHIPPED_MODELS = (DEFAULT_MODEL, D_MODEL)
 
 
 def _dataset(args) -> int:

@@ -51,7 +51,7 @@ class Services:
         self.runs = RunService(self.door, db)
         self.faults = FaultService(self.door, db)
         self.guidance = GuidanceService(self.door)
-        self.exceptions = ExceptionService(self.door, db, settings.exception_model)
+        self.exceptions = ExceptionService(self.door, db, settings.exception_model, settings.exception_models)
         #: the knowledge base of strategies, in the server's database (several cells may share it)
         self.kb = KnowledgeBase(settings.db_url, cell=settings.cell_name)
         self.episodes = Episodes()

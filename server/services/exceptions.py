@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import func, select
 
-from core.exceptions.cli import DEFAULT_MODEL
+from core.exceptions.cli import SHIPPED_MODELS
 from core.exceptions.features import FEATURE_NAMES, features
 from core.exceptions.frame import CELL_D435I
 from core.exceptions.labels import estimated_offset
@@ -77,16 +77,33 @@ def join_record(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str
     return d
 
 
+def record_task(rec: ExceptionRecord) -> str:
+    """The task a record's context model must have been trained for: ``ring`` for the copper
+    ring's skills, else ``insertion_<object>`` (the insertion's default object is A)."""
+    if rec.skill.startswith("ring"):
+        return "ring"
+    return f"insertion_{(rec.params or {}).get('object', 'A')}"
+
+
 class ExceptionService:
-    def __init__(self, door, db: Database, model_path: str | Path | None = None):
+    """``model_path``: the context model file; None: the shipped peg-board models
+    (core/exceptions/cli.py SHIPPED_MODELS: objects A and D). ``extra_models``: more model files
+    beside it. A record is classified by the model trained for its task (:func:`record_task`,
+    read from the model file's ``task``); one whose task no model has keeps its record, with the
+    reason in words."""
+
+    def __init__(self, door, db: Database, model_path: str | Path | None = None,
+                 extra_models: tuple[str | Path, ...] = ()):
         self.door, self.db = door, db
-        if model_path is None:
-            model_path = DEFAULT_MODEL
-        self.model_path = Path(model_path)
-        self._model = None
-        self._model_error: str | None = None
+        paths = [Path(model_path)] if model_path is not None else list(SHIPPED_MODELS)
+        self.model_paths = paths + [Path(p) for p in extra_models]
+        #: the first model: the one a record is classified by when no model names its task
+        #: (a model file without a task, or a single model for another object: the reason says so)
+        self.model_path = self.model_paths[0]
+        self._models: dict[Path, Any] = {}
+        self._errors: dict[Path, str] = {}
         self._model_lock = threading.Lock()
-        #: set once the model is loaded and warmed (or known missing): ``start``'s background load
+        #: set once the models are loaded and warmed (or known missing): ``start``'s background load
         self.model_ready = threading.Event()
         self.model_load_ms: float | None = None
         self._warm_thread: threading.Thread | None = None
@@ -97,8 +114,8 @@ class ExceptionService:
 
     # ---- life ---------------------------------------------------------------------------------
     def start(self) -> None:
-        """Load and warm the context model in the background: the server starts at once, and
-        the first exception does not pay the model's load (seconds) on its way to the operator."""
+        """Load and warm the context models in the background: the server starts at once, and
+        the first exception does not pay a model's load (seconds) on its way to the operator."""
         self._encoder = ThreadPoolExecutor(1, thread_name_prefix="reconcell-frame-png")
         self._warm_thread = threading.Thread(target=self._warm, name="reconcell-model-load", daemon=True)
         self._warm_thread.start()
@@ -112,41 +129,68 @@ class ExceptionService:
     def _warm(self) -> None:
         t0 = time.perf_counter()
         try:
-            m = self.model()  # holds the model's lock while loading: a classification waits for it
-            # the first prediction sets up what later ones reuse (the trees' input checks), and the
-            # frame's encoder is imported: neither on the first exception's clock
-            if m is not None:
-                x = np.zeros(len(FEATURE_NAMES))
-                m.decide(m.predict_proba(x[None])[0], x)
+            for path in self.model_paths:
+                m = self.model(path)  # holds the models' lock while loading: a classification waits
+                # the first prediction sets up what later ones reuse (the trees' input checks)
+                if m is not None:
+                    x = np.zeros(len(FEATURE_NAMES))
+                    m.decide(m.predict_proba(x[None])[0], x)
+            # the frame's encoder is imported: not on the first exception's clock
             render_frame(np.zeros((2, 2), np.float32), np.zeros((2, 2), np.int8))
         except Exception:  # a warm-up that fails leaves the work to the first exception
-            log.exception("warming the exception model")
+            log.exception("warming the exception models")
         finally:
             self.model_load_ms = (time.perf_counter() - t0) * 1e3
             self.model_ready.set()
-        if self._model is not None:
-            log.info("exception model %s loaded and warmed in %.0f ms", self.model_path, self.model_load_ms)
+        if self._models:
+            log.info("exception models %s loaded and warmed in %.0f ms",
+                     ", ".join(p.name for p in self._models), self.model_load_ms)
 
     # ---- the classifier -----------------------------------------------------------------------
-    def model(self):
-        """The context model, loaded once; None (and ``model_error`` says why) if it cannot be."""
+    def model(self, path: Path | None = None):
+        """The context model in ``path`` (default: the first), loaded once; None (and
+        ``model_error`` says why) if it cannot be."""
+        path = self.model_path if path is None else Path(path)
         with self._model_lock:
-            if self._model is None and self._model_error is None:
+            if path not in self._models and path not in self._errors:
                 # scikit-learn: 16 s at import (python -X importtime, 2 cores at load 25); here it
                 # loads in the warm-up thread (start), so the server serves before it is in
                 from core.exceptions.context import ModelFileError, PCTEnsemble
                 try:
-                    # the shipped model is the peg board's, on the fixed cell camera's frames
-                    self._model = PCTEnsemble.load(self.model_path, camera=CELL_D435I.name)
+                    # the shipped models are the peg board's, on the fixed cell camera's frames
+                    self._models[path] = PCTEnsemble.load(path, camera=CELL_D435I.name)
                 except ModelFileError as e:
-                    self._model_error = str(e)
+                    self._errors[path] = str(e)
                     log.warning("%s", e)
-            return self._model
+            return self._models.get(path)
 
     @property
     def model_error(self) -> str | None:
+        """Why the first model could not be loaded, or None."""
         self.model()
-        return self._model_error
+        return self._errors.get(self.model_path)
+
+    def model_for(self, rec: ExceptionRecord) -> tuple[Any, str | None]:
+        """(the model for ``rec``'s task, None) or (None, why there is none)."""
+        task = record_task(rec)
+        loaded = [(p, self.model(p)) for p in self.model_paths]
+        for _, m in loaded:
+            if m is not None and getattr(m, "meta", {}).get("task") == task:
+                return m, None
+        first = loaded[0][1]
+        if first is not None and getattr(first, "meta", {}).get("task") is None:
+            return first, None  # a model that names no task (hand-made) classifies whatever comes
+        have = {getattr(m, "meta", {}).get("task"): p for p, m in loaded if m is not None}
+        if not have:
+            return None, self._errors.get(self.model_path, f"no exception-context model loaded ({self.model_path})")
+        tasks = ", ".join(f"{t} ({p.name})" for t, p in have.items())
+        if task == "ring" or "ring" in have:
+            kind = "ring" if "ring" in have else "peg"
+            return None, (f"the exception-context model {self.model_path} is for the {kind} task, not skill "
+                          f"{rec.skill!r}" + (f" (models loaded: {tasks})" if len(have) > 1 else ""))
+        return None, (f"no exception-context model for {task} (object {task.rsplit('_', 1)[-1]}); models loaded: "
+                      f"{tasks}; train one with `reconcell dataset exceptions --object "
+                      f"{task.rsplit('_', 1)[-1]}` and `reconcell exceptions train`")
 
     def classify(self, record_dict: dict) -> tuple[dict | None, dict | None, str | None, float]:
         """(context, features by name, why not classified, wall ms) of one record."""
@@ -155,12 +199,10 @@ class ExceptionService:
             rec = ExceptionRecord.from_dict(record_dict)
         except Exception as e:
             return None, None, f"unreadable record ({type(e).__name__}: {e})", 0.0
-        m = self.model()
-        task = getattr(getattr(m, "task", None), "name", "peg")  # core/exceptions/tasks.py
-        if m is not None and rec.skill.startswith("ring") != (task == "ring"):
-            # the peg board's model on a ring's exception (or the reverse): another hierarchy and features
-            return None, None, (f"the exception-context model {self.model_path} is for the {task} task, "
-                                f"not skill {rec.skill!r}"), 0.0
+        m, why = self.model_for(rec)
+        if m is None and record_task(rec) == "ring":
+            # another hierarchy and features: the peg board's features do not describe a ring
+            return None, None, why, 0.0
         try:
             x = features(rec, m.means if m is not None else None)
             feats = {n: (None if not math.isfinite(v) else float(v)) for n, v in zip(FEATURE_NAMES, x)}
@@ -169,7 +211,7 @@ class ExceptionService:
             log.exception("classifying an exception")
             return None, None, f"classification failed ({type(e).__name__}: {e})", 0.0
         ms = (time.perf_counter() - t0) * 1e3
-        return json_safe(ctx), feats, None if m is not None else self._model_error, ms
+        return json_safe(ctx), feats, why, ms
 
     # ---- the monitor's hooks ------------------------------------------------------------------
     def on_event(self, ev: dict) -> bool:
