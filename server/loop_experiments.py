@@ -15,8 +15,9 @@ correction (with the probes); (d) ``full`` the loop; (e) ``no_probes`` the loop 
 The arms that learn nothing — a, b, c keep no state from one fault to the next — run only on the
 last 20 faults, where their figure is read. ``--hard`` (the default) draws offsets in x and y
 together (the main axis 1–10 mm, the other ±1 mm), and the part shifted in the gripper by up to
-±0.3 mm per axis; object A only (the shipped context model covers A). Fixture yaw is not
-injected: the fault API moves fixtures in x and y only.
+±0.3 mm per axis; object A, or (``--objects A,D``) A and D drawn per fault, each classified by
+its own shipped context model (report ``…-AD``). Fixture yaw is not injected: the fault API moves
+fixtures in x and y only.
 
 Per fault: resolved alone (succeeded without the operator), operator corrections and their wall
 time (from noticing to finish), attempts (skill starts), the strategy's end error against the
@@ -543,6 +544,35 @@ def _pct(x) -> str:
     return "–" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{100 * x:.0f} %"
 
 
+def _objects_text(fm: dict) -> str:
+    objs = fm.get("objects") or ["A"]
+    if len(objs) == 1:
+        return "object A (B and C have no shipped context model; D runs in exception-campaign-batch-AD)."
+    return (f"objects {' and '.join(objs)}, each fault's drawn at random (its own stream: the offsets are those of "
+            f"A alone), each classified by its own context model (context_A, context_D: server/services/"
+            f"exceptions.py). One knowledge base for both: its classes are the board's offset (x−, y+, …), and a "
+            f"board offset moves A's hole and D's slot alike, so a correction taught on one object is drawn on for "
+            f"the other (LWR weighs them by the context's magnitude and F/T features).")
+
+
+def _objects_md(arms: dict) -> list[str]:
+    """Per object, each arm's faults resolved alone over its last 20 (the faults with an object)."""
+    objs = sorted({r.get("object") for a in arms.values() for r in a.get("faults", []) if r.get("object")})
+    if len(objs) < 2:
+        return []
+    lines = ["", "Per object, over each arm's last 20 faults that raised an exception:", "",
+             "| arm | " + " | ".join(f"object {o}" for o in objs) + " |", "|---|" + "---|" * len(objs)]
+    for key, a in sorted(arms.items()):
+        last = [r for r in a["faults"] if r["exceptions"] > 0][-20:]
+        cells = []
+        for o in objs:
+            rs = [r for r in last if r.get("object") == o]
+            cells.append(f"{sum(r['resolved_alone'] for r in rs)}/{len(rs)}" if rs else "–")
+        lines.append(f"| {ARM_NAMES[a['arm']]}, {a['profile']}" + (f", seed {a['seed']}" if a.get("seed") else "")
+                     + " | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _campaign_md(out: dict) -> str:
     arms = out.get("arms", {})
     n = out["n"]
@@ -556,12 +586,12 @@ def _campaign_md(out: dict) -> str:
                f"protocol's data set (grasps ≤ 2 mm off centre) it does so despite the grasp —, and a person guiding "
                f"the peg corrects the difference unknowingly: server/loop_experiments.py GRASP_BIAS) "
                if bias and any(bias) else "")
-            + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; object A. "
-            f"Not injected: fixture yaw (the fault API moves fixtures in x and y only); objects other than A (the "
-            f"shipped context model covers A only)." if out.get("hard") else
+            + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; " + _objects_text(fm)
+            + " Not injected: fixture yaw (the fault API moves fixtures in x and y only)." if out.get("hard") else
             f"{n} faults (seed 0): board offset x or y, 1–10 mm, either sign.")
     title = (f"# {out.get('name', 'exception-campaign')} (issues 10 and 20)" + (
-        ": a batch of parts held off in the gripper" if str(out.get("name", "")).endswith("-batch") else ""))
+        ": a batch of parts held off in the gripper" if "-batch" in str(out.get("name", "")) else "")
+        + (f", objects {' and '.join(fm['objects'])}" if fm.get("objects") else ""))
     lines = [title, "", _DEV, "", what, "",
              "Arms on the same faults, a fresh server and knowledge base each; the arms that learn nothing "
              "(a, b, c) run only the last faults (they keep nothing from one fault to the next: 'faults run' says "
@@ -597,6 +627,7 @@ def _campaign_md(out: dict) -> str:
             lines += [f"On the baselines' own faults ({best['first_fault']}–{same[-1]['fault']}): full loop "
                       f"{sum(r['resolved_alone'] for r in same)}/{len(same)}, {ARM_NAMES[best['arm']]} "
                       f"{best['resolved_alone_last20_count']}/{best['n_last']}."]
+    lines += _objects_md(arms)
     lines += _paired_md(arms)
     for key in sorted(arms):
         a = arms[key]
@@ -609,12 +640,12 @@ def _campaign_md(out: dict) -> str:
                           for s in a["strategies"]["items"]) + "."]
     if full:
         lines += ["", "### Per fault, full loop, expert", "",
-                  "| fault | dx, dy (mm) | grasp (mm) | corrections in KB before | status | alone | attempts | "
+                  "| fault | object | dx, dy (mm) | grasp (mm) | corrections in KB before | status | alone | attempts | "
                   "strategy end error (mm) | probes | operator corrections | operator wall s |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in full["faults"]:
             err = r.get("strategy_end_error")
-            lines.append(f"| {r['fault']} | {r['dx'] * 1e3:+.2f}, {r['dy'] * 1e3:+.2f} | "
+            lines.append(f"| {r['fault']} | {r.get('object', 'A')} | {r['dx'] * 1e3:+.2f}, {r['dy'] * 1e3:+.2f} | "
                          f"{r['grasp_dx'] * 1e3:+.2f}, {r['grasp_dy'] * 1e3:+.2f} | {r['corrections_in_kb']} | "
                          f"{r['status']} | {'yes' if r['resolved_alone'] else 'no'} | {r['attempts']} | "
                          f"{'' if not err else f'{err[0] * 1e3:+.2f}, {err[1] * 1e3:+.2f}'} | "
@@ -623,7 +654,8 @@ def _campaign_md(out: dict) -> str:
     name = out.get("name", "exception-campaign")
     lines += [f"![campaign]({name}.png)", "",
               "Command: `reconcell experiment exception-campaign --trials 50 [--arms full,no_probes,retry,search,"
-              f"context] [--profile expert|novice] {'--batch' if name.endswith('-batch') else '[--simple]'}` "
+              f"context] [--profile expert|novice] {'--batch' if '-batch' in name else '[--simple]'}"
+              f"{' --objects ' + ','.join(fm['objects']) if fm.get('objects') else ''} [--seed S]` "
               "(each arm's wall time and load in its row)."]
     return "\n".join(lines) + "\n"
 

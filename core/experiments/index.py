@@ -334,6 +334,8 @@ ROWS: list[Row] = [
         _campaign, _campaign_short),
     Row("exception-campaign-batch", "issue 20", "the same faults, every part held 1.5 mm off in the gripper: "
         "an error only the operator's corrections carry", _campaign, _campaign_short),
+    Row("exception-campaign-batch-AD", "issue 20", "the batch's faults on objects A and D, each with its own context "
+        "model, one knowledge base", _campaign, _campaign_short),
     Row("disassembly-hca", "D3.3 §2", "the battery out of heat-cost allocators in sequence, full loop vs retry twice",
         _hca, _hca_short),
 ]
