@@ -17,7 +17,8 @@ last 20 faults, where their figure is read. ``--hard`` (the default) draws offse
 together (the main axis 1–10 mm, the other ±1 mm), and the part shifted in the gripper by up to
 ±0.3 mm per axis; object A, or (``--objects A,D``) A and D drawn per fault, each classified by
 its own shipped context model (report ``…-AD``). Fixture yaw is not injected: the fault API moves
-fixtures in x and y only.
+fixtures in x and y only, and the insertion absorbs no yaw the issue asks for (A fails at ±0.5°, D
+at ±2°: tests/test_insertion_yaw_tolerance.py), so yaw needs a rotational correction first.
 
 Per fault: resolved alone (succeeded without the operator), operator corrections and their wall
 time (from noticing to finish), attempts (skill starts), the strategy's end error against the
@@ -587,7 +588,11 @@ def _campaign_md(out: dict) -> str:
                f"the peg corrects the difference unknowingly: server/loop_experiments.py GRASP_BIAS) "
                if bias and any(bias) else "")
             + f"± {fm.get('grasp_max_m', GRASP_MAX) * 1e3:.1f} mm per axis at random; " + _objects_text(fm)
-            + " Not injected: fixture yaw (the fault API moves fixtures in x and y only)." if out.get("hard") else
+            + " Not injected: fixture yaw (the fault API moves fixtures in x and y only). Measured, the insertion "
+              "alone absorbs less yaw than the issue's ±3°: A fails at ±0.5° (its corners move 0.15 mm, more than the "
+              "0.1 mm clearance), D goes in at ±1° and fails at ±2° (tests/test_insertion_yaw_tolerance.py), so a "
+              "yawed fixture needs a rotational correction the loop does not yet carry (a target yaw in the skill, "
+              "the strategy's end yaw, the operator turning the tool)." if out.get("hard") else
             f"{n} faults (seed 0): board offset x or y, 1–10 mm, either sign.")
     title = (f"# {out.get('name', 'exception-campaign')} (issues 10 and 20)" + (
         ": a batch of parts held off in the gripper" if "-batch" in str(out.get("name", "")) else "")
