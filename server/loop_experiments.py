@@ -422,7 +422,7 @@ def lwr_study(kb, db, stop, rows: list[dict]) -> dict:
         if not avail or any(d.stop_offset_base is None for d in avail):
             continue
         truth = _truth(r, R)  # the run's first exception: its attempt aimed at the nominal target
-        alone = classifier_offset_base(ctx.level2, ctx.magnitude_m)  # the classifier alone
+        alone = classifier_offset_base(ctx.level2, ctx.magnitude_m, ctx.across_m)  # the classifier alone
         if alone is None:  # a class not named axis + sign: no axis to measure along
             continue
         axis = class_axis(ctx.level2)

@@ -322,7 +322,7 @@ class ExceptionOut(BaseModel):
     label_path: str | None = Field(None, description="e.g. 'x / x- / x-6'; null when not classified")
     novel: bool | None = Field(None, description="outside what the context model was trained on")
     magnitude_m: float | None = Field(None, description="continuous magnitude estimate, m (signed)")
-    context: dict[str, Any] | None = Field(None, description="levels, confidence per level, probabilities, why novel")
+    context: dict[str, Any] | None = Field(None, description="levels, confidence per level, probabilities, why novel, across_m (the goal across the axis of level 1 from the target, base, m)")
     context_error: str | None = Field(None, description="why there is no context (e.g. no model file)")
     classify_ms: float | None = Field(None, description="wall time of feature extraction + classification, ms")
     created_at: datetime

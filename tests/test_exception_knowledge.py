@@ -203,3 +203,26 @@ def test_a_knowledge_base_from_before_the_stop_offset_opens_and_gains_it(tmp_pat
     assert cid == 2
     kb.close()
     KnowledgeBase(f"sqlite:///{path}").close()  # a second start finds nothing to add
+
+
+def test_the_across_estimate_round_trips_and_an_older_base_gets_its_column(tmp_path):
+    """ExceptionContext.across_m is stored with its context (NaN as NULL); a base made before the
+    column existed gets it added at open, its rows NULL (no estimate), nothing lost."""
+    from dataclasses import replace
+
+    import sqlalchemy as sa
+
+    url = f"sqlite:///{tmp_path}/old.db"
+    kb = KnowledgeBase(url)
+    with_est = kb.add_context(replace(context(-0.005), across_m=0.0012))
+    without = kb.add_context(context(-0.004))
+    assert kb.context(with_est).across_m == pytest.approx(0.0012)
+    assert np.isnan(kb.context(without).across_m)
+    kb.close()
+    eng = sa.create_engine(url)
+    with eng.begin() as c:  # the base as an older version made it
+        c.execute(sa.text('ALTER TABLE "kb_contexts" DROP COLUMN "across_m"'))
+    eng.dispose()
+    kb = KnowledgeBase(url)
+    assert np.isnan(kb.context(with_est).across_m) and kb.context(without).label == "x / x- / x-4"
+    assert kb.context(kb.add_context(replace(context(-0.006), across_m=-0.0003))).across_m == pytest.approx(-0.0003)

@@ -107,3 +107,41 @@ def test_the_classifiers_aim_after_the_strategys_keeps_both_cases(bias):
     want, want_alone = MEASURED_SECOND_AIM[bias]
     assert both >= binom.ppf(1e-4, N_DRAWS, want), (both, want)
     assert abs(alone_hits / N_DRAWS - want_alone) < 0.1, alone_hits
+
+
+SIGMA_ACROSS = 0.00047  # m, the classifier's across estimate (AcrossRegression, 10-fold on A, 2026-12-24)
+
+
+def _draw_across(rng, n_demos: int, params: LWRParams | None = None) -> float:
+    """The end's error across the axis (y for an x− class), m: each fault's goal across is its own
+    (board ±1 mm, part ±0.3 mm about a batch's 1.5 mm, as the hard campaign draws it), the
+    operator judges it with σ 0.5 mm, the classifier estimates it with SIGMA_ACROSS."""
+    demos = []
+
+    def fault():
+        return -rng.uniform(0.003, 0.008), rng.uniform(-0.001, 0.001) + 0.0015 + rng.uniform(-0.0003, 0.0003)
+    for i in range(n_demos):
+        off, cross = fault()
+        c = ExceptionContext(("x", "x-", "x-5"), abs(off) + rng.normal(0, SIGMA_MAG), context(off).ft_features,
+                             across_m=cross + rng.normal(0, SIGMA_ACROSS))
+        demos.append(Demonstration(i + 1, c, correction(off + rng.normal(0, SIGMA_JUDGE), cross + rng.normal(0, SIGMA_JUDGE),
+                                                        rate_hz=50.0), stop_offset_base=np.zeros(3)))
+    off, cross = fault()
+    q = ExceptionContext(("x", "x-", "x-5"), abs(off) + rng.normal(0, SIGMA_MAG), context(off).ft_features,
+                         across_m=cross + rng.normal(0, SIGMA_ACROSS))
+    return propose(q, demos, params).end_rel_target_base[1] - cross
+
+
+@pytest.mark.parametrize("n_demos", [2, 4])
+def test_the_across_estimate_puts_the_end_across_nearer_than_the_demonstrations_mean(n_demos):
+    """Across the axis the class's demonstrations share only the batch's offset: their mean misses
+    each fault's own; the classifier's estimate plus their mean residual follows it. Measured on
+    these draws (2026-12-24): RMS 0.73 against 0.81 mm from 2 demonstrations, 0.61 against 0.71
+    from 4; the gain shrinks as the estimate's σ nears the faults' own spread (0.6 mm here: at
+    σ 0.52 mm it was 0.78 against 0.81). Paired on the same draws."""
+    rng = np.random.default_rng(900 + n_demos)
+    prior = np.array([_draw_across(rng, n_demos) for _ in range(N_DRAWS)])
+    rng = np.random.default_rng(900 + n_demos)
+    mean = np.array([_draw_across(rng, n_demos, LWRParams(across_prior=False)) for _ in range(N_DRAWS)])
+    rms_p, rms_m = np.sqrt((prior ** 2).mean()), np.sqrt((mean ** 2).mean())
+    assert rms_p < 0.9 * rms_m, f"across RMS with the estimate {rms_p * 1e3:.2f} mm, the mean {rms_m * 1e3:.2f} mm"

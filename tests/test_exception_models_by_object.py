@@ -38,6 +38,7 @@ def test_the_shipped_d_model_is_ds_and_keeps_its_recorded_scores():
     ±1 mm 0.825 (reports/exception-context.md); one entry of slack."""
     m = PCTEnsemble.load(D_MODEL, camera=CELL_D435I.name, task="insertion_D")
     cv = m.meta["score_cv10"]
+    assert m.meta["across_cv10"]["rmse_mm"] < 0.7 * m.meta["across_cv10"]["zero_rmse_mm"], m.meta["across_cv10"]
     assert m.meta["n_train"] == 180 and m.meta["protocol"] == "cell"
     assert cv["level1"] >= 0.94 and cv["level2"] >= 0.9 and cv["level3_within_1mm"] >= 0.81, cv
 
@@ -50,6 +51,8 @@ def test_a_d_exception_is_classified_by_ds_model_not_as(svc, d_record):
     d_model = svc.model(D_MODEL)
     want = d_model.classify(rec)
     assert ctx["path"] == want.path and ctx["path"].startswith("x / x-"), (ctx["path"], lab.path())
+    # the goal across (y for this x fault): the board 0 across, the part centred (± its jitter)
+    assert ctx["across_m"] is not None and abs(ctx["across_m"]) < 1.5e-3, ctx["across_m"]
     a_says = svc.model(DEFAULT_MODEL).classify(rec)  # what the server answered before D had a model
     assert abs(ctx["magnitude_m"] - want.magnitude_m) < 1e-12
     assert a_says.magnitude_m != want.magnitude_m

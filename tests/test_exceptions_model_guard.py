@@ -67,6 +67,15 @@ def test_shipped_models_recorded_cross_validation_has_not_regressed(model):
     assert model.meta["dataset_sha256"] and model.fallback is not None
 
 
+def test_the_across_estimate_beats_predicting_zero(model):
+    """The goal across the fault's axis (AcrossRegression), 10-fold on the cell protocol's offset
+    entries (board ≤ 1 mm across, part ≤ 2 mm off in the gripper): measured 0.47 mm against 1.23 mm
+    for 0 when it shipped (2026-12-24)."""
+    cv = model.meta["across_cv10"]
+    assert cv["n"] >= 100 and cv["rmse_mm"] < 0.6 * cv["zero_rmse_mm"], cv
+    assert model.across is not None
+
+
 def test_a_model_for_another_camera_or_task_is_refused_with_one_message(tmp_path):
     p = tmp_path / "context_A.joblib"
     shutil.copy(DEFAULT_MODEL, p)

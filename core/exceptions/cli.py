@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
+
+import numpy as np
 from pathlib import Path
 
 #: the model that ships in the repo (trained on the object A data set, seed 0)
@@ -30,6 +32,38 @@ def _dataset(args) -> int:
     return main(args)
 
 
+def _across_truth(ds):
+    """(indices of the offset entries with a board offset, their goal (n, 2) m base, their fault
+    axis (n,) 0 = x, 1 = y): what the across estimate is fitted and scored on."""
+    from core.exceptions.labels import goal_offset_base
+
+    idx, goals, axes = [], [], []
+    for i, (rec, lab, kind) in enumerate(zip(ds.records, ds.labels, ds.kind)):
+        g = goal_offset_base(rec.faults, rec.R_tcp_base) if kind == "offset" and lab.l1 in ("x", "y") else None
+        if g is not None:
+            idx.append(i)
+            goals.append(g)
+            axes.append("xy".index(lab.l1))
+    return np.array(idx, int), np.array(goals, float).reshape(-1, 2), np.array(axes, int)
+
+
+def _across_cv(X, goals, axes, seed: int, folds: int = 10) -> dict:
+    """10-fold RMSE (mm) of the across estimate on the fault's own axis, beside predicting 0."""
+    from core.exceptions.context import AcrossRegression
+
+    rng = np.random.default_rng(seed)
+    fold = rng.permutation(len(X)) % folds
+    err = np.zeros(len(X))
+    for k in range(folds):
+        te = fold == k
+        reg = AcrossRegression(seed=seed).fit(X[~te], goals[~te], axes[~te])
+        for i in np.flatnonzero(te):
+            err[i] = reg.predict(X[i], axes[i]) - goals[i, 1 - axes[i]]
+    zero = goals[np.arange(len(goals)), 1 - axes]
+    return {"rmse_mm": round(float(np.sqrt(np.mean(err ** 2))) * 1e3, 3),
+            "zero_rmse_mm": round(float(np.sqrt(np.mean(zero ** 2))) * 1e3, 3), "n": int(len(X))}
+
+
 def train(data: str | Path, out: str | Path, seed: int = 0, test_data: str | Path | None = None) -> dict:
     """Train the PCT ensemble on a data set's entries (A.4's 180 for peg-in-hole, the ring's; novel
     kinds left out) for its task (core/exceptions/tasks.py), save it. ``test_data``: another data
@@ -51,6 +85,9 @@ def train(data: str | Path, out: str | Path, seed: int = 0, test_data: str | Pat
     from core.exceptions.evaluate import accuracy, cross_validate, feature_sets  # scikit-learn: as above
     # the F/T-only ensemble for exceptions whose image features are missing (PCTEnsemble.fallback)
     m.fallback = PCTEnsemble(seed=seed, feature_mask=feature_sets(ct)["ft"], task=ct).fit(X, Y, None)
+    across_idx, goals, axes = _across_truth(ds)
+    if len(across_idx):  # the goal across the fault's axis (AcrossRegression): offset entries only
+        m.fit_across(X[across_idx], goals, axes)
     t_fit = time.perf_counter() - t0
     preds, _ = cross_validate(ds.records, ds.labels, "both", folds=10, seed=seed, task=ct)
     cams = {r.frame.camera for r in ds.records if r.frame is not None}
@@ -63,6 +100,8 @@ def train(data: str | Path, out: str | Path, seed: int = 0, test_data: str | Pat
                                                         task=ct)[0], ds.labels),
                   score_cv10_vision=accuracy(cross_validate(ds.records, ds.labels, "vision", folds=10,
                                                             seed=seed, task=ct)[0], ds.labels))
+    if len(across_idx):
+        m.meta["across_cv10"] = _across_cv(X[across_idx][:, m.feature_idx], goals, axes, seed)
     if test_data is not None:
         te_all = load_dataset(test_data).train_set()
         # only what the cell would classify: an offset entry whose run succeeded after its 3

@@ -53,6 +53,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from sklearn.ensemble import ExtraTreesRegressor
 from sklearn.tree import DecisionTreeRegressor
 
 from core.exceptions import labels as L
@@ -108,11 +109,67 @@ class Context:
     probabilities: dict[str, float] = field(default_factory=dict)
     #: what the classification could not use, in words (a part out of view, another camera)
     notes: list[str] = field(default_factory=list)
+    #: where the TCP must go across the axis of level 1, relative to the attempt's target (base,
+    #: signed, m; :class:`AcrossRegression`): the board's offset across less the part's offset in
+    #: the gripper. None: no estimate (a model without one, no axis, F/T only)
+    across_m: float | None = None
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["confidence"] = [None if math.isnan(c) else c for c in self.confidence]
         return d
+
+
+#: trees per forest of the across estimate (AcrossRegression): 100 and 300 measured alike (10-fold
+#: RMSE 0.474 / 0.466 mm on A, 0.604 / 0.599 mm on D); the model file grows with them
+ACROSS_TREES = 100
+
+
+class AcrossRegression:
+    """The goal across the fault's axis from the features (issue 20): the hierarchy names the
+    axis and the magnitude along it, nothing of the other axis — yet the frame shows the peg and
+    the hole in both, and the cell-protocol data set (core/exceptions/dataset.py, version 4) moves
+    the board ≤ 1 mm across and the part ≤ 2 mm in the gripper. Per fault axis, extremely
+    randomised trees (scikit-learn's) regress the goal's other component relative to the target
+    (base, m: board offset less the part's offset, the TCP's rotation applied) on that axis's
+    offset entries. Measured 10-fold on the shipped sets (2026-12-24): RMSE 0.47 mm on A, 0.60 mm
+    on D, against 1.23 mm for predicting 0; one forest for both components was far worse (A 0.84,
+    D 1.10 mm: the along component, 1–10 mm, took the splits). `reconcell exceptions
+    train` records the 10-fold RMSE in the model's meta as ``across_cv10``. Missing features (a
+    part out of view) are filled with the training median."""
+
+    def __init__(self, n_trees: int = ACROSS_TREES, seed: int = 0):
+        self.n_trees, self.seed = n_trees, seed
+        self.fill: np.ndarray | None = None
+        self.forests: dict[int, ExtraTreesRegressor] = {}
+
+    def fit(self, X: np.ndarray, goal_xy: np.ndarray, axes: np.ndarray) -> "AcrossRegression":
+        """X (n, F), goal_xy (n, 2) m, axes (n,) the fault's axis (0 = x, 1 = y)."""
+        X, goal_xy, axes = np.asarray(X, float), np.asarray(goal_xy, float), np.asarray(axes, int)
+        with warnings.catch_warnings():  # a feature missing in every example
+            warnings.simplefilter("ignore", RuntimeWarning)
+            fill = np.nanmedian(X, axis=0)
+        self.fill = np.where(np.isfinite(fill), fill, 0.0)
+        Xf = self._filled(X)
+        self.forests = {}
+        for k in (0, 1):
+            rows = axes == k
+            if rows.sum() >= 4:
+                f = ExtraTreesRegressor(self.n_trees, min_samples_leaf=2, random_state=self.seed)
+                self.forests[k] = f.fit(Xf[rows], goal_xy[rows, 1 - k])
+        return self
+
+    def _filled(self, X: np.ndarray) -> np.ndarray:
+        X = np.array(X, float, copy=True)
+        bad = ~np.isfinite(X)
+        X[bad] = np.broadcast_to(self.fill, X.shape)[bad]
+        return X
+
+    def predict(self, x: np.ndarray, axis: int) -> float | None:
+        """The goal across ``axis`` (0: the y component for an x fault), m, of one feature vector
+        (the fitted columns); None without a forest for that axis."""
+        f = self.forests.get(int(axis))
+        return None if f is None else float(f.predict(self._filled(np.asarray(x, float)[None]))[0])
 
 
 class MagnitudeRegression:
@@ -216,11 +273,19 @@ class PCTEnsemble:
         self.magnitude: MagnitudeRegression | None = None
         #: positions within ``feature_idx`` of the features the trees use (None: all)
         self.tree_cols: np.ndarray | None = None
+        #: the goal across the fault's axis (:class:`AcrossRegression`, ``feature_idx`` columns); None: none
+        self.across: AcrossRegression | None = None
 
     @property
     def max_features(self) -> int:
         n = len(self.feature_idx) if self.tree_cols is None else len(self.tree_cols)
         return int(math.isqrt(n)) + 1
+
+    def fit_across(self, X: np.ndarray, goal_xy: np.ndarray, axes: np.ndarray) -> "PCTEnsemble":
+        """Fit :attr:`across` on offset entries: X (n, task features), goal_xy (n, 2) m, base,
+        axes (n,) their fault's axis."""
+        self.across = AcrossRegression(seed=self.seed).fit(np.asarray(X, float)[:, self.feature_idx], goal_xy, axes)
+        return self
 
     def _grow(self, X: np.ndarray, Ys: np.ndarray) -> list[DecisionTreeRegressor]:
         rng = np.random.default_rng(self.seed)
@@ -317,6 +382,9 @@ class PCTEnsemble:
                 l3 = kids3[k - 1]
                 c3 = float(_normal_cdf((k + 0.5 - est) / sig) - _normal_cdf((k - 0.5 - est) / sig))
                 mag = (1.0 if l2[1] == "+" else -1.0) * est * 1e-3
+        across = None
+        if l1 in ("x", "y") and self.across is not None and x is not None:
+            across = self.across.predict(np.asarray(x, float)[self.feature_idx], "xy".index(l1))
         why = []
         if c1 < CONF_MIN[0]:
             why.append(f"level-1 confidence {c1:.2f} < {CONF_MIN[0]}")
@@ -336,7 +404,7 @@ class PCTEnsemble:
                                f"{self.fs.names[self.feature_idx[gone[0]]]}")
         path = " / ".join(v for v in (l1, l2, l3) if v)
         return Context(path, (l1, l2, l3), (c1, c2, c3), mag, bool(why), why,
-                       {c: float(p[i]) for i, c in enumerate(h.CLASSES) if p[i] > 0.01})
+                       {c: float(p[i]) for i, c in enumerate(h.CLASSES) if p[i] > 0.01}, across_m=across)
 
     def classify(self, record) -> Context:
         """Features of one :class:`core.exceptions.record.ExceptionRecord` → its context. A frame
@@ -367,6 +435,10 @@ class PCTEnsemble:
             model = self.fallback
         c = model.decide(model.predict_proba(x[None])[0], x)
         c.notes = notes
+        if model is not self and self.across is not None and c.levels[0] in ("x", "y"):
+            # the F/T model has no across estimate: this one's, its missing features filled
+            # with the training median (AcrossRegression) — degraded, not absent
+            c.across_m = self.across.predict(np.asarray(x, float)[self.feature_idx], "xy".index(c.levels[0]))
         return c
 
     # ---- files --------------------------------------------------------------------------------
@@ -392,7 +464,7 @@ class PCTEnsemble:
     def _blob(self, meta: dict) -> dict:
         means = None if self.means is None else {k: v.astype(np.float32) for k, v in self.means.items()}
         return {"meta": meta, "trees": self.trees, "means": means, "lo": self.lo, "hi": self.hi,
-                "magnitude": self.magnitude, "tree_cols": self.tree_cols,
+                "magnitude": self.magnitude, "tree_cols": self.tree_cols, "across": self.across,
                 "always_present": self.always_present, "presence": self.presence,
                 "class_support": self.class_support, "feature_idx": self.feature_idx, "seed": self.seed}
 
@@ -451,6 +523,7 @@ class PCTEnsemble:
         m.class_support = blob.get("class_support", {})
         m.magnitude = blob.get("magnitude")
         m.tree_cols = blob.get("tree_cols")
+        m.across = blob.get("across")  # None in a model saved before the across estimate
         m.means = None if blob["means"] is None else {k: v.astype(float) for k, v in blob["means"].items()}
         return m
 

@@ -14,6 +14,8 @@ cell's restart never touches another's live recording.
 
 from __future__ import annotations
 
+import math
+
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -164,7 +166,8 @@ class KnowledgeBase:
         with self._write() as s:
             row = ContextRow(exception_id=exception_id, skill=skill, label=ctx.label, level2=ctx.level2,
                              magnitude_m=float(ctx.magnitude_m), ft_features=ctx.ft_features.tolist(),
-                             confidences=list(ctx.confidences), novel=bool(ctx.novel), stop_offset_base=off)
+                             confidences=list(ctx.confidences), novel=bool(ctx.novel), stop_offset_base=off,
+                             across_m=float(ctx.across_m) if math.isfinite(ctx.across_m) else None)
             s.add(row)
             s.flush()
             return row.id
@@ -401,7 +404,8 @@ def _samples(s: Session, correction_id: int) -> CorrectionSamples:
 
 def _context(r: ContextRow) -> ExceptionContext:
     return ExceptionContext.from_label(r.label, r.magnitude_m, ft_features=np.array(r.ft_features, float),
-                                       confidences=tuple(r.confidences), novel=r.novel)
+                                       confidences=tuple(r.confidences), novel=r.novel,
+                                       across_m=math.nan if r.across_m is None else r.across_m)
 
 
 def _info(s: Session, r: CorrectionRow) -> CorrectionInfo:

@@ -36,6 +36,8 @@ class ContextRow(KBBase):
     #: in; stored with it so that a cell sharing the knowledge base needs no exception record
     #: of the cell that recorded it. None: not known (older rows; the cell's record is looked up)
     stop_offset_base: Mapped[list | None] = mapped_column(JSON, nullable=True)
+    #: the classifier's goal across the class's axis, base, signed, m (ExceptionContext.across_m); NULL: none
+    across_m: Mapped[float | None] = mapped_column(Float, nullable=True)
 
 
 class CorrectionRow(KBBase):

@@ -109,3 +109,17 @@ def estimated_offset(label_path: str | None, magnitude_m: float | None) -> np.nd
     out["xy".index(axis)] = float(magnitude_m)
     return out
 
+
+
+def goal_offset_base(faults: dict | None, R_tcp_base: np.ndarray) -> np.ndarray | None:
+    """Ground truth of where the TCP must go relative to the nominal target (x, y) m, base: the
+    peg board's offset less the part's offset in the gripper (tool x, y turned by the TCP's
+    rotation ``R_tcp_base``). ``faults``: an exception record's (the scene's fixture offsets and
+    tool fault). For training the across estimate (core/exceptions/context.py AcrossRegression)
+    and judging outcomes, never for deciding. None without a board offset."""
+    offs = (faults or {}).get("fixture_offsets") or {}
+    if "peg_board" not in offs:
+        return None
+    tf = (faults or {}).get("tool_fault") or {}
+    part = np.asarray(R_tcp_base, float).reshape(3, 3) @ np.array([tf.get("dx", 0.0), tf.get("dy", 0.0), 0.0])
+    return np.asarray(offs["peg_board"], float)[:2] - part[:2]

@@ -43,6 +43,14 @@ out as 4.66 / 4.96 mm, −5 as 4.96 / 5.04, −6 as 6.16 / 6.16, so corrections 
 give ≈ −4.3 mm for a −5 mm fault (the resumed skill's search, core.skills.registry.ResumeSearch,
 takes up such residuals).
 
+Across the axis (``LWRParams.across_prior``): the class says nothing of the other axis, yet the
+board sits up to 1 mm off across it and the part up to 2 mm off in the gripper, different at
+every fault; the mean of the demonstrations' ends across carries only what they share (a batch's
+systematic grasp offset). The classifier's across estimate (core/exceptions/context.py
+AcrossRegression, 0.47 mm RMS 10-fold on A, 0.60 on D) sees each fault's own, so the end across is that
+estimate plus the weighted mean of the demonstrations' residuals from their own estimates — the
+estimate's bias on this cell, which the operator's corrections carry.
+
 Why h = 3 mm: on those 80 exceptions, the end predicted from 3 random demonstrations of the
 class, leave-one-out (10 draws each): RMS error 1.04 / 0.53 / 0.68 / 0.56 mm for h = 2 / 3 / 4 /
 6 mm, within 1 mm 82 / 94 / 92 / 93 %; from 5: 0.46 / 0.39 / 0.40 / 0.42 mm; from 8: 0.35 / 0.36 /
@@ -108,13 +116,16 @@ class ExceptionContext:
 
     ``label_path`` e.g. ``("x", "x-", "x-6")``; ``confidences`` one per level (0…1);
     ``magnitude_m`` the continuous magnitude estimate (m; the expected value over the magnitude
-    classes); ``ft_features`` the F/T feature vector in the task frame; ``novel`` the flag."""
+    classes); ``ft_features`` the F/T feature vector in the task frame; ``novel`` the flag;
+    ``across_m`` the classifier's estimate of the goal across the class's axis relative to the
+    attempt's target (base, signed, m; core/exceptions/context.py AcrossRegression), NaN if none."""
 
     label_path: tuple[str, ...]
     magnitude_m: float
     ft_features: np.ndarray = field(default_factory=lambda: np.zeros(0))
     confidences: tuple[float, ...] = ()
     novel: bool = False
+    across_m: float = math.nan
 
     def __post_init__(self):
         if not self.label_path or not all(isinstance(x, str) and x for x in self.label_path):
@@ -127,6 +138,7 @@ class ExceptionContext:
             raise ValueError("ft_features must be finite")
         object.__setattr__(self, "ft_features", f)
         object.__setattr__(self, "confidences", tuple(float(c) for c in self.confidences))
+        object.__setattr__(self, "across_m", math.nan if self.across_m is None else float(self.across_m))
 
     @classmethod
     def from_label(cls, label: str, magnitude_m: float, **kw) -> "ExceptionContext":
@@ -172,6 +184,10 @@ class LWRParams:
     #: magnitude) is regressed on the magnitude too (True) or is their kernel-weighted mean
     #: (False, the default; module doc: a slope between two noisy residuals extrapolates noise)
     residual_slope: bool = False
+    #: the end across a class's axis is the classifier's across estimate of this exception plus
+    #: the kernel-weighted mean of the demonstrations' residuals from theirs (module doc), over
+    #: those that have one, when the query has one; else the kernel-weighted mean end
+    across_prior: bool = True
 
     def __post_init__(self):
         for name, lo in (("magnitude_scale", 0.0), ("bandwidth", 0.0), ("max_distance", 0.0)):
@@ -243,14 +259,17 @@ def class_sign(level2: str) -> float:
     return 1.0 if level2[1:2] == "+" else -1.0
 
 
-def classifier_offset_base(level2: str, magnitude_m: float) -> np.ndarray | None:
+def classifier_offset_base(level2: str, magnitude_m: float, across_m: float = math.nan) -> np.ndarray | None:
     """Where the classifier alone puts the goal relative to the attempt's target (base x, y, m):
-    sign · magnitude along the class's axis, 0 across; None for a class not named axis + sign."""
+    sign · magnitude along the class's axis, its across estimate across (0 without one); None for
+    a class not named axis + sign."""
     k = class_axis(level2)
     if k is None:
         return None
     out = np.zeros(2)
     out[k] = class_sign(level2) * float(magnitude_m)
+    if across_m is not None and math.isfinite(across_m):
+        out[1 - k] = float(across_m)
     return out
 
 
@@ -304,6 +323,13 @@ def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
     prior = p.magnitude_prior and along is not None and anchored
     if prior:  # the residual of the end along the axis from sign · magnitude (m)
         Y[:, j + along] -= class_sign(query.level2) * m * p.magnitude_scale
+    est = np.array([d.context.across_m for d in demos])
+    has = np.isfinite(est)
+    across_prior = p.across_prior and along is not None and anchored and math.isfinite(query.across_m) and has.any()
+    if across_prior:
+        # the residual of the end across the axis from each one's estimate (m), over the
+        # demonstrations that have one (a model without the estimate filed the others)
+        across_residual = float((w[has] * (Y[has, j + 1 - along] - est[has])).sum() / w[has].sum())
     if len(demos) == 1:
         y = Y[0].copy()
     else:
@@ -321,6 +347,8 @@ def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
         if not p.residual_slope:
             y[j + along] = (w * Y[:, j + along]).sum() / w.sum()
         y[j + along] += class_sign(query.level2) * mq * p.magnitude_scale
+    if across_prior:
+        y[j + 1 - along] = query.across_m + across_residual
     k = 3 * p.n_points
     disp = y[k:k + 3]
     axis = np.asarray(approach_axis_base, float)

@@ -16,6 +16,8 @@ Corrections (the operator's side) are server/services/corrections.py; both share
 
 from __future__ import annotations
 
+import math
+
 import functools
 import logging
 import time
@@ -95,8 +97,9 @@ def context_of(row: ExceptionRow):
         return ExceptionContext(("unclassified",), 0.0, ft, novel=True)
     conf = tuple(0.0 if c is None else float(c) for c in ctx.get("confidence") or ())
     mag = ctx.get("magnitude_m")
+    across = ctx.get("across_m")
     return ExceptionContext(levels, abs(float(mag)) if mag is not None else 0.0, ft, confidences=conf,
-                            novel=bool(ctx.get("novel")))
+                            novel=bool(ctx.get("novel")), across_m=math.nan if across is None else float(across))
 
 
 def exception_pose(row: ExceptionRow, record: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -276,7 +279,7 @@ class StrategyService:
             return self.kb.strategy_for(ctx, stop_offset=self._stop_offset)
         end = np.zeros(3)
         if self.policy == "context":
-            off = classifier_offset_base(ctx.level2, ctx.magnitude_m)
+            off = classifier_offset_base(ctx.level2, ctx.magnitude_m, ctx.across_m)
             if off is None:
                 return None
             end[:2] = off
@@ -287,7 +290,7 @@ class StrategyService:
         """Where the classifier alone would aim (base x, y, m): sign · magnitude along the class's
         axis from this attempt's target, plus the resumed search's ``aim``; None for a class that
         is not axis + sign."""
-        off = classifier_offset_base(ctx.level2, ctx.magnitude_m)
+        off = classifier_offset_base(ctx.level2, ctx.magnitude_m, ctx.across_m)
         if off is None:
             return None
         return np.asarray(ep.p_task_base, float)[:2] + np.asarray(aim, float).reshape(2) + off
