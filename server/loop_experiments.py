@@ -571,6 +571,17 @@ def _objects_md(arms: dict) -> list[str]:
             cells.append(f"{sum(r['resolved_alone'] for r in rs)}/{len(rs)}" if rs else "–")
         lines.append(f"| {ARM_NAMES[a['arm']]}, {a['profile']}" + (f", seed {a['seed']}" if a.get("seed") else "")
                      + " | " + " | ".join(cells) + " |")
+    full = arms.get("full/expert")
+    if full:  # how near the strategy's end must come for each object's resumed search (its spiral)
+        lines += ["", "The full loop's strategy end error (the larger of x, y, against the ground truth) by whether the "
+                      "fault was then resolved alone, per object — the reach of each object's resumed search:", "",
+                  "| object | resolved: uses, largest error (mm) | not resolved: uses, smallest error (mm) |", "|---|---|---|"]
+        for o in objs:
+            err = [(max(abs(v) for v in r["strategy_end_error"]) * 1e3, r["resolved_alone"]) for r in full["faults"]
+                   if r.get("object") == o and r.get("strategy_end_error")]
+            ok, bad = [e for e, k in err if k], [e for e, k in err if not k]
+            lines.append(f"| {o} | {len(ok)}, {max(ok):.2f} | " if ok else f"| {o} | 0, – | ")
+            lines[-1] += f"{len(bad)}, {min(bad):.2f} |" if bad else "0, – |"
     return lines
 
 
