@@ -169,7 +169,13 @@ class AcrossRegression:
         """The goal across ``axis`` (0: the y component for an x fault), m, of one feature vector
         (the fitted columns); None without a forest for that axis."""
         f = self.forests.get(int(axis))
-        return None if f is None else float(f.predict(self._filled(np.asarray(x, float)[None]))[0])
+        if f is None:
+            return None
+        # the forest's mean over its trees, each tree asked directly: ExtraTreesRegressor.predict
+        # dispatches through joblib, measured 28–32 ms for one row against 5.8 ms this way, the
+        # same value (100 trees, 2 cores under load, 2026-12-24) — on the exception's clock
+        X = self._filled(np.asarray(x, float)[None]).astype(np.float32)
+        return float(np.mean([t.predict(X, check_input=False)[0] for t in f.estimators_]))
 
 
 class MagnitudeRegression:
