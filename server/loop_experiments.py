@@ -60,7 +60,7 @@ FINAL = ("succeeded", "failed", "aborted")
 ARMS = ("retry", "search", "context", "full", "no_probes")
 LEARNING_ARMS = ("full", "no_probes")  # the others keep nothing from one fault to the next
 ARM_NAMES = {"retry": "(a) retry without context, ≤ 2 retries", "search": "(b) search only: zero shift + probes",
-             "context": "(c) context only: classifier magnitude, no correction", "full": "(d) full loop",
+             "context": "(c) context only: the classifier's aim, no correction", "full": "(d) full loop",
              "no_probes": "(e) full loop without probes"}
 GRASP_MAX = 0.0003  # m per axis, the hard campaign's random part offset in the gripper (per fault)
 MINOR_MAX = 0.001  # m, the hard campaign's board offset along the other axis (per fault)
@@ -394,7 +394,7 @@ def summarise(rows: list[dict]) -> dict:
 
 #: the study's predictors: name → (what, LWRParams overrides or None for the classifier alone)
 PREDICTORS = {"all": "LWR over all the class's corrections (the loop's)",
-              "context": "the classifier alone: sign · magnitude along, 0 across (baseline c's aim)",
+              "context": "the classifier alone: sign · magnitude along; across its estimate (0 before ccca4cd) (baseline c's aim)",
               "nearest": "the nearest single correction", "latest": "the latest single correction",
               "lwr_1": "LWR, latest 1", "lwr_2": "LWR, latest 2", "lwr_4": "LWR, latest 4", "lwr_8": "LWR, latest 8"}
 
