@@ -49,7 +49,15 @@ every fault; the mean of the demonstrations' ends across carries only what they 
 systematic grasp offset). The classifier's across estimate (core/exceptions/context.py
 AcrossRegression, 0.47 mm RMS 10-fold on A, 0.60 on D) sees each fault's own, so the end across is that
 estimate plus the weighted mean of the demonstrations' residuals from their own estimates — the
-estimate's bias on this cell, which the operator's corrections carry.
+estimate's bias on this cell, which the operator's corrections carry —, that mean shrunk by
+n / (n + k), n the kernel's effective number of demonstrations, k = ``across_shrink`` = 4: the
+estimate weighs like four demonstrations, each with a person's judgement error (σ 0.5 mm), so
+a few corrections do not pull an unbiased estimate off by their noise, many still find its bias.
+Measured on the 43 strategy uses of exception-campaign-batch-AD (A and D, code ccca4cd,
+recomputed on the same queries): RMS error across 0.678 mm unshrunk (k = 0, within 1 mm 81 %),
+0.576 mm with k = 4 (93 %); the estimate alone 0.591 (93 %), the demonstrations' mean without
+the estimate 0.809 (74 %). With n the plain count instead, k = 1 / 2 / 4 / 8 gave 0.590 / 0.577 /
+0.575 / 0.579 mm: the choice of k matters little once it is not 0.
 
 Why h = 3 mm: on those 80 exceptions, the end predicted from 3 random demonstrations of the
 class, leave-one-out (10 draws each): RMS error 1.04 / 0.53 / 0.68 / 0.56 mm for h = 2 / 3 / 4 /
@@ -188,6 +196,9 @@ class LWRParams:
     #: the kernel-weighted mean of the demonstrations' residuals from theirs (module doc), over
     #: those that have one, when the query has one; else the kernel-weighted mean end
     across_prior: bool = True
+    #: the across estimate counts as this many demonstrations: the residual is shrunk by
+    #: n / (n + k), n the kernel's effective number of demonstrations (module doc)
+    across_shrink: float = 4.0
 
     def __post_init__(self):
         for name, lo in (("magnitude_scale", 0.0), ("bandwidth", 0.0), ("max_distance", 0.0)):
@@ -198,6 +209,8 @@ class LWRParams:
             raise ValueError(f"n_points must be in [2, 10000], got {self.n_points}")
         if not (math.isfinite(self.ridge_alpha) and self.ridge_alpha >= 0):
             raise ValueError(f"ridge_alpha must be >= 0, got {self.ridge_alpha!r}")
+        if not (math.isfinite(self.across_shrink) and self.across_shrink >= 0):
+            raise ValueError(f"across_shrink must be >= 0, got {self.across_shrink!r}")
         if not (math.isfinite(self.feature_weight) and self.feature_weight >= 0):
             raise ValueError(f"feature_weight must be >= 0, got {self.feature_weight!r}")
 
@@ -329,7 +342,10 @@ def propose(query: ExceptionContext, demonstrations: Sequence[Demonstration],
     if across_prior:
         # the residual of the end across the axis from each one's estimate (m), over the
         # demonstrations that have one (a model without the estimate filed the others)
-        across_residual = float((w[has] * (Y[has, j + 1 - along] - est[has])).sum() / w[has].sum())
+        wh = w[has]
+        across_residual = float((wh * (Y[has, j + 1 - along] - est[has])).sum() / wh.sum())
+        n_eff = float(wh.sum() ** 2 / (wh ** 2).sum())
+        across_residual *= n_eff / (n_eff + p.across_shrink)
     if len(demos) == 1:
         y = Y[0].copy()
     else:
