@@ -644,12 +644,11 @@ def _campaign_md(out: dict) -> str:
                       f"{sum(r['resolved_alone'] for r in same)}/{len(same)}, {ARM_NAMES[best['arm']]} "
                       f"{best['resolved_alone_last20_count']}/{best['n_last']}."]
     lines += _objects_md(arms)
-    if out.get("before_across"):  # the same faults under the code before the across estimate
-        lines += ["", "The same faults before the classifier's across estimate (its goal across the fault's axis, "
-                      "core/exceptions/context.py AcrossRegression; LWR's end across was the demonstrations' mean): " + "; ".join(
-                      f"{ARM_NAMES[k.split('/')[0]]} {b['resolved_alone_last20_count']}/{b['n_last']} over the last 20, "
-                      f"{_pct(b['resolved_alone_all'])} overall, {b['operator_interventions']} interventions (code {b['commit']})"
-                      for k, b in sorted(out["before_across"].items())) + "."]
+    for what, summaries in (out.get("earlier") or {}).items():  # the same faults under earlier code
+        lines += ["", f"The same faults {what}: " + "; ".join(
+            f"{ARM_NAMES[k.split('/')[0]]} {b['resolved_alone_last20_count']}/{b['n_last']} over the last 20, "
+            f"{_pct(b['resolved_alone_all'])} overall, {b['operator_interventions']} interventions (code {b['commit']})"
+            for k, b in sorted(summaries.items())) + "."]
     lines += _paired_md(arms)
     for key in sorted(arms):
         a = arms[key]
