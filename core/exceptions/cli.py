@@ -6,9 +6,11 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
-from pathlib import Path
+
+from core.exceptions.labels import goal_offset_base
 
 #: the model that ships in the repo (trained on the object A data set, seed 0)
 #
@@ -35,8 +37,6 @@ def _dataset(args) -> int:
 def _across_truth(ds):
     """(indices of the offset entries with a board offset, their goal (n, 2) m base, their fault
     axis (n,) 0 = x, 1 = y): what the across estimate is fitted and scored on."""
-    from core.exceptions.labels import goal_offset_base
-
     idx, goals, axes = [], [], []
     for i, (rec, lab, kind) in enumerate(zip(ds.records, ds.labels, ds.kind)):
         g = goal_offset_base(rec.faults, rec.R_tcp_base) if kind == "offset" and lab.l1 in ("x", "y") else None
@@ -49,7 +49,7 @@ def _across_truth(ds):
 
 def _across_cv(X, goals, axes, seed: int, folds: int = 10) -> dict:
     """10-fold RMSE (mm) of the across estimate on the fault's own axis, beside predicting 0."""
-    from core.exceptions.context import AcrossRegression
+    from core.exceptions.context import AcrossRegression  # scikit-learn: 16 s at import, see DEFAULT_MODEL
 
     rng = np.random.default_rng(seed)
     fold = rng.permutation(len(X)) % folds
