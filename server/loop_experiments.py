@@ -48,6 +48,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import binomtest
 
 from core.exceptions.cli import D_MODEL, DEFAULT_MODEL
+from core.exceptions.labels import goal_base
 from core.exceptions.strategy import class_axis, classifier_offset_base, propose
 from core.experiments.report import git_commit
 from server.db import ExceptionRow
@@ -158,8 +159,7 @@ def _inject(c, f: dict) -> None:
 def _truth(f: dict, R_tcp: np.ndarray) -> np.ndarray:
     """Where the TCP must go across, relative to the nominal target (base, m): the board's
     offset less the part's offset in the gripper (tool axes → base by the TCP's rotation)."""
-    part = R_tcp @ np.array([f.get("grasp_dx", 0.0), f.get("grasp_dy", 0.0), 0.0])
-    return np.array([f["dx"], f["dy"]]) - part[:2]
+    return goal_base((f["dx"], f["dy"]), (f.get("grasp_dx", 0.0), f.get("grasp_dy", 0.0)), R_tcp)
 
 
 # ---- one fault ------------------------------------------------------------------------------------
@@ -231,15 +231,9 @@ def _R_tcp(c) -> np.ndarray:
 def _server(tmp: Path, name: str = "loop", objects: tuple[str, ...] = ("A",)):
     """A live server without the 3D view; ``objects`` beyond A load their shipped context models
     beside A's (server/services/exceptions.py picks an exception's by its object)."""
-    extra = []
-    for o in objects:
-        if o == "A":
-            continue
-        if o != "D" or not D_MODEL.exists():
-            raise ValueError(f"objects: no shipped exception-context model for {o!r}; the campaign covers A and D")
-        extra.append(str(D_MODEL))
+    extra = (str(D_MODEL),) if "D" in objects else ()  # run_campaign admits A and D only
     return LiveServer(Settings(port=0, viewer=False, db_url=f"sqlite:///{tmp / f'{name}.db'}", cell_mode="fast",
-                               exception_model=_model(), exception_models=tuple(extra)))
+                               exception_model=_model(), exception_models=extra))
 
 
 # ---- exception-loop -------------------------------------------------------------------------------

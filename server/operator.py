@@ -55,6 +55,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from websockets.sync.client import connect
 
+from core.exceptions.labels import goal_base
+
 SEND_HZ = 50.0  # gizmo targets per second (a browser's drag events, rate-limited)
 RETRACE_UP = (0.008, 0.012)  # m above the exception pose the gizmo is dragged to (drawn per correction)
 
@@ -280,13 +282,14 @@ class SimulatedOperator:
         moved = [np.asarray(v, float)[:2] for v in offs.values() if np.any(np.asarray(v, float)[:2] != 0)]
         off = moved[0] if moved else np.zeros(2)
         params = detail.get("params") or {}
-        shift = off - np.array([params.get("target_dx", 0.0), params.get("target_dy", 0.0)])
-        tf = faults.get("tool_fault") or {}
-        if quat_tcp_wxyz is not None and (tf.get("dx") or tf.get("dy")):
+        # without the TCP's orientation the part's offset cannot be turned into base axes: left out
+        tf = (faults.get("tool_fault") or {}) if quat_tcp_wxyz is not None else {}
+        R = np.eye(3)
+        if quat_tcp_wxyz is not None:
             w, x, y, z = quat_tcp_wxyz
-            part = Rotation.from_quat([x, y, z, w]).apply([tf.get("dx", 0.0), tf.get("dy", 0.0), 0.0])
-            shift = shift - part[:2]
-        return shift
+            R = Rotation.from_quat([x, y, z, w]).as_matrix()
+        goal = goal_base(off, (tf.get("dx", 0.0), tf.get("dy", 0.0)), R)
+        return goal - np.array([params.get("target_dx", 0.0), params.get("target_dy", 0.0)])
 
     def serve(self, count: int | None = None, idle_timeout: float | None = None) -> list[OperatorReport]:
         """Correct exceptions as they come; stop after ``count`` or ``idle_timeout`` s without one."""

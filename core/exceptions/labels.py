@@ -111,15 +111,21 @@ def estimated_offset(label_path: str | None, magnitude_m: float | None) -> np.nd
 
 
 
-def goal_offset_base(faults: dict | None, R_tcp_base: np.ndarray) -> np.ndarray | None:
+def goal_base(board_xy, part_tool_xy, R_tcp_base: np.ndarray) -> np.ndarray:
     """Ground truth of where the TCP must go relative to the nominal target (x, y) m, base: the
-    peg board's offset less the part's offset in the gripper (tool x, y turned by the TCP's
-    rotation ``R_tcp_base``). ``faults``: an exception record's (the scene's fixture offsets and
-    tool fault). For training the across estimate (core/exceptions/context.py AcrossRegression)
-    and judging outcomes, never for deciding. None without a board offset."""
+    board's offset ``board_xy`` less the part's offset in the gripper ``part_tool_xy`` (tool x,
+    y, turned into base axes by the TCP's rotation ``R_tcp_base``). For training and judging
+    outcomes, never for deciding."""
+    part = np.asarray(R_tcp_base, float).reshape(3, 3) @ np.array([part_tool_xy[0], part_tool_xy[1], 0.0])
+    return np.asarray(board_xy, float)[:2] - part[:2]
+
+
+def goal_offset_base(faults: dict | None, R_tcp_base: np.ndarray) -> np.ndarray | None:
+    """:func:`goal_base` of an exception record's ``faults`` (the scene's fixture offsets and tool
+    fault), for training the across estimate (core/exceptions/context.py AcrossRegression). None
+    without a board offset."""
     offs = (faults or {}).get("fixture_offsets") or {}
     if "peg_board" not in offs:
         return None
     tf = (faults or {}).get("tool_fault") or {}
-    part = np.asarray(R_tcp_base, float).reshape(3, 3) @ np.array([tf.get("dx", 0.0), tf.get("dy", 0.0), 0.0])
-    return np.asarray(offs["peg_board"], float)[:2] - part[:2]
+    return goal_base(offs["peg_board"], (tf.get("dx", 0.0), tf.get("dy", 0.0)), R_tcp_base)
